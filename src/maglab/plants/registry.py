@@ -1,0 +1,121 @@
+"""The registry of plant presets: the parameter sets of real rigs, by name."""
+
+from __future__ import annotations
+
+import difflib
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+
+from maglab.errors import UnknownPreset
+from maglab.plants.agh import AghParams, AghPlant
+from maglab.plants.inteco import IntecoParams, IntecoPlant
+from maglab.plants.manna import MannaParams, MannaPlant
+
+__all__ = ["PresetInfo", "presets", "preset_names", "get_plant", "register_preset"]
+
+
+@dataclass(frozen=True)
+class PresetInfo:
+    """A named plant preset: a one-line description, the seed it comes from, a factory.
+
+    ``factory(**options)`` builds the plant; options are the plant's keyword options (for the
+    Inteco presets ``model=`` and ``coils=``).
+    """
+
+    name: str
+    description: str
+    seed: str
+    factory: Callable[..., object]
+
+
+_REGISTRY: dict[str, PresetInfo] = {}
+
+
+def register_preset(info: PresetInfo) -> None:
+    """Add a preset to the registry (a later registration of the same name replaces it)."""
+    _REGISTRY[info.name] = info
+
+
+def presets() -> tuple[PresetInfo, ...]:
+    """All registered presets, sorted by name."""
+    return tuple(_REGISTRY[k] for k in sorted(_REGISTRY))
+
+
+def preset_names() -> tuple[str, ...]:
+    return tuple(sorted(_REGISTRY))
+
+
+def get_plant(name: str, **options):
+    """Build the plant of preset ``name``; raises :class:`UnknownPreset` naming the known ones."""
+    try:
+        info = _REGISTRY[name]
+    except KeyError:
+        close = difflib.get_close_matches(str(name), list(_REGISTRY), n=1)
+        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        raise UnknownPreset(
+            f"unknown plant preset {name!r}{hint}; known presets: {', '.join(preset_names())}"
+        ) from None
+    return info.factory(**options)
+
+
+def _inteco(name: str, params: IntecoParams):
+    def factory(*, model: str = "reduced", coils: str = "single"):
+        return IntecoPlant(params=params, model=model, coils=coils, name=name)
+
+    return factory
+
+
+#: Table 4 inductance coefficients (the first, current-step identification of section 4.4).
+INTECO_TABLE4 = replace(
+    IntecoParams(),
+    L0=6.122809e-2,
+    az=1.837302e2,
+    Lz=3.438228e-2,
+    aI=4.759750,
+    bI=6.704755e-1,
+    LI=3.831209e-2,
+)
+
+#: What ran on the real rig (shared data README): Table 5 inductance, m = 60.54 g.
+INTECO_RIG = replace(IntecoParams(), m=0.06054)
+
+register_preset(
+    PresetInfo(
+        "manna",
+        "textbook voltage-driven levitator, 1 kg ball, R = 5 ohm, L = 100 mH (Table I)",
+        "003 Manna",
+        lambda: MannaPlant(MannaParams()),
+    )
+)
+register_preset(
+    PresetInfo(
+        "agh",
+        "AGH rig: 55 g ball, current-controlled coil, L(x) of Table 4.1",
+        "000 Bania",
+        lambda: AghPlant(AghParams()),
+    )
+)
+register_preset(
+    PresetInfo(
+        "inteco",
+        "Inteco MLS2EM, upper coil, report Tables 1, 3, 5 (m = 61.57 g)",
+        "001 Bocchietti et al.",
+        _inteco("inteco", IntecoParams()),
+    )
+)
+register_preset(
+    PresetInfo(
+        "inteco-table4",
+        "Inteco MLS2EM with the first inductance identification (Table 4)",
+        "001 Bocchietti et al.",
+        _inteco("inteco-table4", INTECO_TABLE4),
+    )
+)
+register_preset(
+    PresetInfo(
+        "inteco-rig",
+        "Inteco MLS2EM as run on the real rig: Table 5, m = 60.54 g (data README)",
+        "001 Bocchietti et al. + ../shared/data/inteco-mls",
+        _inteco("inteco-rig", INTECO_RIG),
+    )
+)

@@ -1,0 +1,76 @@
+"""Static sensor characteristics: measured quantity -> sensor voltage, and back.
+
+Pure functions of the position; the simulator applies them (with noise, quantization and
+saturation) when it models the measurement chain.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.polynomial import polynomial as P
+
+from maglab.errors import ParameterError
+
+__all__ = ["PolynomialPositionSensor"]
+
+
+@dataclass(frozen=True)
+class PolynomialPositionSensor:
+    """A position sensor whose voltage is a polynomial of the position.
+
+    ``voltage(x) = sum_k c_k (x / position_unit)^k`` on ``[x_min, x_max]`` (SI metres), strictly
+    increasing there; outside the range the reading saturates at the end values. The inverse
+    ``position(v)`` is computed numerically (monotone interpolation on a dense grid, then two
+    Newton steps), so it is exact to the polynomial rather than a second fit.
+
+    Attributes
+    ----------
+    coefficients : tuple[float, ...]
+        Ascending polynomial coefficients, volts per ``position_unit``^k.
+    position_unit : float
+        Unit of the polynomial's argument in metres (1e-3 when the fit was made in mm).
+    x_min, x_max : float
+        Valid position range [m].
+    """
+
+    coefficients: tuple[float, ...]
+    position_unit: float
+    x_min: float
+    x_max: float
+
+    def __post_init__(self) -> None:
+        if not self.x_max > self.x_min:
+            raise ParameterError(
+                f"PolynomialPositionSensor range must have x_max > x_min, got "
+                f"[{self.x_min}, {self.x_max}]"
+            )
+        grid = np.linspace(self.x_min, self.x_max, 4097)
+        if np.any(np.diff(self.voltage(grid)) <= 0):
+            raise ParameterError(
+                "PolynomialPositionSensor.coefficients must give a strictly increasing voltage "
+                f"on [{self.x_min}, {self.x_max}] m"
+            )
+
+    def voltage(self, position) -> np.ndarray:
+        """Sensor voltage [V] at ``position`` [m] (saturated outside the range)."""
+        x = np.clip(np.asarray(position, dtype=float), self.x_min, self.x_max)
+        return P.polyval(x / self.position_unit, self.coefficients)
+
+    @property
+    def voltage_range(self) -> tuple[float, float]:
+        """Voltages [V] at the ends of the position range."""
+        return float(self.voltage(self.x_min)), float(self.voltage(self.x_max))
+
+    def position(self, voltage) -> np.ndarray:
+        """Inverse characteristic: position [m] from a voltage [V] (clipped to the range)."""
+        v = np.asarray(voltage, dtype=float)
+        grid = np.linspace(self.x_min, self.x_max, 2049)
+        x = np.interp(v, self.voltage(grid), grid)
+        deriv = P.polyder(self.coefficients)
+        for _ in range(2):  # Newton refinement on the exact polynomial
+            s = x / self.position_unit
+            slope = P.polyval(s, deriv) / self.position_unit
+            x = np.clip(x - (P.polyval(s, self.coefficients) - v) / slope, self.x_min, self.x_max)
+        return x
