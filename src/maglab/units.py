@@ -50,6 +50,8 @@ def parse_quantity(text: str | float | int, kind: str, *, name: str = "quantity"
         )
     number, unit = match.group(1), (match.group(2) or "")
     factors = UNITS[kind]
+    if unit == "":  # a bare number is SI
+        factors = {**factors, "": 1.0}
     if unit not in factors:
         allowed = ", ".join(u for u in factors if u) or "none"
         raise QuantityError(f"{name}: unit {unit!r} is not a {kind} unit; allowed: {allowed}")

@@ -133,13 +133,15 @@ def zeros(model: LinearModel) -> np.ndarray:
             f"zeros: needs as many inputs as outputs, model has {model.n_inputs} inputs and "
             f"{model.n_outputs} outputs; select outputs with model.with_outputs(...)"
         )
-    n, m = model.n_states, model.n_inputs
+    n = model.n_states
     M = np.block([[model.A, model.B], [model.C, model.D]])
     N = np.zeros_like(M)
     N[:n, :n] = np.eye(n)
     ev = scipy.linalg.eigvals(M, N)
     finite = ev[np.isfinite(ev) & (np.abs(ev) < 1e12)]
-    return finite[np.lexsort((finite.imag, -finite.real))] if finite.size else finite.astype(complex)
+    if not finite.size:
+        return finite.astype(complex)
+    return finite[np.lexsort((finite.imag, -finite.real))]
 
 
 def transfer_function(model: LinearModel) -> tuple[np.ndarray, np.ndarray]:

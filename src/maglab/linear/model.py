@@ -154,7 +154,7 @@ class LinearModel:
         level); ``"euler"`` forward Euler ``Ad = I + A Ts``, ``Bd = B Ts``.
         """
         if self.is_discrete:
-            raise ParameterError("discretize: the model is already discrete (dt = %g s)" % self.dt)
+            raise ParameterError(f"discretize: the model is already discrete (dt = {self.dt:g} s)")
         if not (isinstance(Ts, int | float) and np.isfinite(Ts) and Ts > 0):
             raise ParameterError(f"discretize: Ts must be a positive finite period, got {Ts!r}")
         n, m = self.n_states, self.n_inputs
@@ -171,7 +171,8 @@ class LinearModel:
             Ad, Bd, Cd, Dd = np.eye(n) + self.A * Ts, self.B * Ts, self.C, self.D
         else:
             raise ParameterError(
-                f"discretize: unknown method {method!r}; allowed: {', '.join(DISCRETIZATION_METHODS)}"
+                f"discretize: unknown method {method!r}; allowed: "
+                f"{', '.join(DISCRETIZATION_METHODS)}"
             )
         return replace(self, A=Ad, B=Bd, C=Cd, D=Dd, dt=float(Ts))
 
@@ -211,7 +212,8 @@ class LinearModel:
 
     def scaled(self, *, state_scale, input_scale, output_scale, time_scale: float = 1.0,
                state_units=None, input_units=None, output_units=None) -> LinearModel:
-        """The same model in other units: ``x' = Sx x``, ``u' = Su u``, ``y' = Sy y``, ``t' = t/Tt``.
+        """The same model in other units: ``x' = Sx x``, ``u' = Su u``, ``y' = Sy y``, time in
+        units of ``time_scale`` seconds.
 
         ``time_scale`` is the new time unit in seconds (1e-3 for milliseconds): continuous
         ``A' = Tt Sx A Sx^-1``, ``B' = Tt Sx B Su^-1``; a discrete model keeps ``A'`` per sample

@@ -222,7 +222,9 @@ class IntecoPlant:
 
     def __post_init__(self) -> None:
         if self.model not in ("reduced", "full"):
-            raise ParameterError(f"IntecoPlant.model must be 'reduced' or 'full', got {self.model!r}")
+            raise ParameterError(
+                f"IntecoPlant.model must be 'reduced' or 'full', got {self.model!r}"
+            )
         if self.coils not in ("single", "double"):
             raise ParameterError(
                 f"IntecoPlant.coils must be 'single' or 'double', got {self.coils!r}"

@@ -1,0 +1,61 @@
+"""Shared pieces of the CLI: plant loading, quantity parsing, JSON output."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+
+from maglab.errors import ParameterError
+from maglab.plants import get_plant
+from maglab.units import parse_quantity
+
+__all__ = ["load_plant", "length", "period", "dump_json", "matrix_rows", "complex_pairs"]
+
+
+def load_plant(preset: str, *, model: str | None = None, coils: str | None = None):
+    """Build a preset, passing the Inteco options only when they were given."""
+    options = {k: v for k, v in (("model", model), ("coils", coils)) if v is not None}
+    try:
+        return get_plant(preset, **options)
+    except TypeError:
+        raise ParameterError(
+            f"preset {preset!r} takes no --model/--coils options (only the inteco presets do)"
+        ) from None
+
+
+def length(text: str, *, name: str) -> float:
+    return parse_quantity(text, "length", name=name)
+
+
+def period(text: str, *, name: str) -> float:
+    value = parse_quantity(text, "time", name=name)
+    if not value > 0:
+        raise ParameterError(f"{name} must be a positive period, got {text!r}")
+    return value
+
+
+def matrix_rows(M) -> list[list[float]]:
+    return np.asarray(M, dtype=float).tolist()
+
+
+def complex_pairs(values) -> list[list[float]]:
+    return [[float(np.real(v)), float(np.imag(v))] for v in values]
+
+
+def _clean(obj):
+    if isinstance(obj, dict):
+        return {k: _clean(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_clean(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, np.generic):
+        return _clean(obj.item())
+    return obj
+
+
+def dump_json(obj) -> str:
+    """JSON text with non-finite floats as ``null`` (strict JSON)."""
+    return json.dumps(_clean(obj), indent=2, allow_nan=False)
