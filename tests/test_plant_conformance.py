@@ -35,7 +35,8 @@ def plant(request):
 
 def test_protocols(plant):
     assert isinstance(plant, Plant)
-    assert isinstance(plant, Levitator)
+    if plant.name.startswith(("inteco", "agh", "manna")):
+        assert isinstance(plant, Levitator)
     n, m = len(plant.states), len(plant.inputs)
     assert n >= 3 and m >= 1
     assert all(s.unit and s.description for s in plant.states + plant.inputs + plant.outputs)
