@@ -20,7 +20,7 @@ run: $(STAMP)
 	$(BIN)/maglab analyze inteco --at 10mm --Ts 1ms --out out
 
 lint: $(STAMP)
-	$(BIN)/ruff check src tests benchmarks
+	$(BIN)/ruff check .
 
 test: lint
 	MPLBACKEND=Agg $(BIN)/python -m pytest

@@ -1,0 +1,143 @@
+"""Fixed-step integration of the plant over one sample with the input held, and contact.
+
+Between samples the input is constant (zero-order hold). The plant is integrated by classical
+RK4 with ``substeps`` equal steps; after each step the ball's position is checked against the
+travel: at the coil face or the floor it stops (inelastic contact: position clamped, velocity
+zero) and stays there while the force balance presses it on; it leaves by itself once the
+integration moves it back inside. The accuracy of this scheme at the samples is checked in the
+tests against an adaptive reference (``solve_ivp``, tight tolerances).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+__all__ = ["rk4_sample", "rk4_sample_compiled", "adaptive_sample"]
+
+
+def rk4_sample(rhs, x, u, dv, Ts, substeps, ip, iv, lo, hi):
+    """Advance ``x`` by ``Ts`` with RK4; returns ``(x_next, contact)`` with contact -1 (coil),
+    0 (free) or +1 (floor) after the last sub-step."""
+    h = Ts / substeps
+    n = x.size
+    k1, k2, k3, k4 = (np.empty(n) for _ in range(4))
+    x = x.copy()
+    contact = 0
+    for _ in range(substeps):
+        rhs(x, u, dv, k1)
+        rhs(x + 0.5 * h * k1, u, dv, k2)
+        rhs(x + 0.5 * h * k2, u, dv, k3)
+        rhs(x + h * k3, u, dv, k4)
+        x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        contact = _clamp(x, ip, iv, lo, hi)
+    return x, contact
+
+
+def _clamp(x, ip, iv, lo, hi) -> int:
+    if x[ip] < lo:
+        x[ip] = lo
+        x[iv] = 0.0
+        return -1
+    if x[ip] > hi:
+        x[ip] = hi
+        x[iv] = 0.0
+        return 1
+    return 0
+
+
+_COMPILED = {}
+
+
+def rk4_sample_compiled():
+    """The numba version of :func:`rk4_sample` (same signature; ``rhs`` must be compiled)."""
+    if "rk4" in _COMPILED:
+        return _COMPILED["rk4"]
+    from numba import njit
+
+    @njit(cache=False)
+    def rk4(rhs, x, u, dv, Ts, substeps, ip, iv, lo, hi):
+        h = Ts / substeps
+        n = x.size
+        k1 = np.empty(n)
+        k2 = np.empty(n)
+        k3 = np.empty(n)
+        k4 = np.empty(n)
+        tmp = np.empty(n)
+        x = x.copy()
+        contact = 0
+        for _ in range(substeps):
+            rhs(x, u, dv, k1)
+            for i in range(n):
+                tmp[i] = x[i] + 0.5 * h * k1[i]
+            rhs(tmp, u, dv, k2)
+            for i in range(n):
+                tmp[i] = x[i] + 0.5 * h * k2[i]
+            rhs(tmp, u, dv, k3)
+            for i in range(n):
+                tmp[i] = x[i] + h * k3[i]
+            rhs(tmp, u, dv, k4)
+            for i in range(n):
+                x[i] += (h / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+            contact = 0
+            if x[ip] < lo:
+                x[ip] = lo
+                x[iv] = 0.0
+                contact = -1
+            elif x[ip] > hi:
+                x[ip] = hi
+                x[iv] = 0.0
+                contact = 1
+        return x, contact
+
+    _COMPILED["rk4"] = rk4
+    return rk4
+
+
+def adaptive_sample(plant, x, u, dv, Ts, ip, iv, lo, hi, *, rtol=1e-11, atol=1e-14):
+    """Reference integration of one sample with ``solve_ivp`` (DOP853, tight tolerances).
+
+    Contact is resolved with a terminal event at the travel limits; after it the ball is held
+    there for the rest of the sample when the force presses it on.
+    """
+    def fun(_t, s):
+        d = plant.f(s, u)
+        d[iv] += dv
+        return d
+
+    def hit_low(_t, s):
+        return s[ip] - lo
+
+    def hit_high(_t, s):
+        return s[ip] - hi
+
+    hit_low.terminal = hit_high.terminal = True
+    hit_low.direction, hit_high.direction = -1, 1
+    t0, state, contact = 0.0, np.asarray(x, dtype=float).copy(), 0
+    while t0 < Ts * (1 - 1e-12):
+        if contact == 0:
+            sol = solve_ivp(fun, (t0, Ts), state, method="DOP853", rtol=rtol, atol=atol,
+                            events=(hit_low, hit_high))
+            state = sol.y[:, -1].copy()
+            if sol.status == 1:  # an event: clamp and continue
+                contact = -1 if sol.t_events[0].size else 1
+                state[ip] = lo if contact < 0 else hi
+                state[iv] = 0.0
+                t0 = float(sol.t[-1])
+                continue
+            break
+        # in contact: integrate the other states with position and velocity frozen
+        def frozen(_t, s, c=contact):
+            d = fun(_t, s)
+            d[ip] = 0.0
+            d[iv] = 0.0
+            return d
+
+        acc = fun(t0, state)[iv]
+        if (contact < 0 and acc > 0) or (contact > 0 and acc < 0):
+            contact = 0
+            continue
+        sol = solve_ivp(frozen, (t0, Ts), state, method="DOP853", rtol=rtol, atol=atol)
+        state = sol.y[:, -1].copy()
+        break
+    return state, contact

@@ -1,0 +1,257 @@
+"""Reference signals for the position set point [m] as functions of time [s].
+
+Every reference is a frozen object with ``__call__(t) -> r`` (vectorised over ``t``) and a
+``duration`` hint [s]. The standard tests of the seeds:
+
+* seed 001 section 8.1.1: ``stairs`` (8 -> 12 mm in 1 mm steps) and ``updown`` (+-2 mm around
+  10 mm); 8.1.2: ``sine-fast`` and ``sine-slow`` (stepped sines, 8-12 mm); 8.2:
+  ``sine-smooth``; all timed as in the rig's closed-loop logs (data README);
+* seed 000 Figs 6.3/6.8: ``square`` (mean 15 mm, amplitude 1.5 mm, 0.5 Hz);
+* ``step`` (10 -> 12 mm at 1 s, the rig's step test);
+* ``file:PATH``: a CSV (columns ``t``/``time`` and ``r``/``reference``) or a MATLAB ``.mat`` file
+  (a closed-loop ``logouts`` array: rows 0 and 1 are time and reference), held between samples.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from maglab.errors import DataFormatError, ParameterError
+
+__all__ = [
+    "Constant",
+    "Step",
+    "Staircase",
+    "SteppedSine",
+    "Sine",
+    "Square",
+    "Sampled",
+    "REFERENCE_NAMES",
+    "reference_by_name",
+    "load_reference",
+]
+
+
+@dataclass(frozen=True)
+class Constant:
+    """``r(t) = value``."""
+
+    value: float
+    duration: float = 5.0
+
+    def __call__(self, t):
+        return np.full_like(np.asarray(t, dtype=float), self.value)
+
+
+@dataclass(frozen=True)
+class Step:
+    """``initial`` until ``t_step``, then ``final``."""
+
+    initial: float
+    final: float
+    t_step: float = 1.0
+    duration: float = 5.0
+
+    def __call__(self, t):
+        t = np.asarray(t, dtype=float)
+        return np.where(t < self.t_step, self.initial, self.final)
+
+
+@dataclass(frozen=True)
+class Staircase:
+    """Piecewise-constant levels, each held ``dwell`` seconds, starting at ``t0``.
+
+    Before ``t0`` the first level holds; after the last level it stays.
+    """
+
+    levels: tuple[float, ...]
+    dwell: float
+    t0: float = 0.0
+    end: float | None = None
+
+    def __post_init__(self) -> None:
+        if not self.levels:
+            raise ParameterError("Staircase.levels must not be empty")
+        if not self.dwell > 0:
+            raise ParameterError(f"Staircase.dwell must be > 0, got {self.dwell!r}")
+
+    @property
+    def duration(self) -> float:
+        """``end`` if given, else the end of the last level."""
+        return self.end if self.end is not None else self.t0 + self.dwell * len(self.levels)
+
+    def __call__(self, t):
+        t = np.asarray(t, dtype=float)
+        k = np.clip(np.floor((t - self.t0) / self.dwell).astype(int), 0, len(self.levels) - 1)
+        return np.asarray(self.levels, dtype=float)[k]
+
+
+@dataclass(frozen=True)
+class Sine:
+    """``offset + amplitude sin(omega t)`` (omega in rad/s)."""
+
+    offset: float
+    amplitude: float
+    omega: float
+    duration: float = 15.0
+
+    @property
+    def period(self) -> float:
+        return 2 * np.pi / self.omega
+
+    def __call__(self, t):
+        t = np.asarray(t, dtype=float)
+        return self.offset + self.amplitude * np.sin(self.omega * t)
+
+
+@dataclass(frozen=True)
+class SteppedSine:
+    """A sine sampled and held every ``dwell`` seconds (seed 001 8.1.2; the rig's logs update
+    the reference at 10 Hz: ``offset + amplitude sin(omega floor(t / dwell) dwell)``)."""
+
+    offset: float
+    amplitude: float
+    omega: float
+    dwell: float = 0.1
+    duration: float = 15.0
+
+    @property
+    def period(self) -> float:
+        return 2 * np.pi / self.omega
+
+    def __call__(self, t):
+        t = np.asarray(t, dtype=float)
+        held = np.floor(t / self.dwell + 1e-9) * self.dwell
+        return self.offset + self.amplitude * np.sin(self.omega * held)
+
+
+@dataclass(frozen=True)
+class Square:
+    """``offset +- amplitude`` square wave of ``frequency`` [Hz] (seed 000 Figs 6.3, 6.8)."""
+
+    offset: float
+    amplitude: float
+    frequency: float
+    duration: float = 6.0
+
+    def __call__(self, t):
+        t = np.asarray(t, dtype=float)
+        phase = np.mod(t * self.frequency, 1.0)
+        return self.offset + np.where(phase < 0.5, self.amplitude, -self.amplitude)
+
+
+@dataclass(frozen=True)
+class Sampled:
+    """A recorded reference, held between its samples (zero-order hold)."""
+
+    times: np.ndarray = field(repr=False)
+    values: np.ndarray = field(repr=False)
+    source: str = ""
+
+    def __post_init__(self) -> None:
+        t = np.asarray(self.times, dtype=float)
+        v = np.asarray(self.values, dtype=float)
+        if t.ndim != 1 or t.shape != v.shape or t.size < 2:
+            raise DataFormatError(
+                f"{self.source or 'reference'}: time and reference must be 1-D of equal length "
+                f">= 2, got {t.shape} and {v.shape}"
+            )
+        if not (np.all(np.isfinite(t)) and np.all(np.isfinite(v))):
+            raise DataFormatError(f"{self.source or 'reference'}: non-finite samples")
+        if np.any(np.diff(t) <= 0):
+            raise DataFormatError(f"{self.source or 'reference'}: time must increase strictly")
+        object.__setattr__(self, "times", t - t[0])
+        object.__setattr__(self, "values", v)
+
+    @property
+    def duration(self) -> float:
+        return float(self.times[-1])
+
+    def __call__(self, t):
+        t = np.asarray(t, dtype=float)
+        k = np.clip(np.searchsorted(self.times, t, side="right") - 1, 0, self.values.size - 1)
+        return self.values[k]
+
+
+def _stairs():
+    # the rig's multisteps_stairs logs: 10, 9, 8, 9, 10, 11, 12 mm, 2 s each (15 s run)
+    return Staircase(levels=(10e-3, 9e-3, 8e-3, 9e-3, 10e-3, 11e-3, 12e-3), dwell=2.0,
+                     end=15.0)
+
+
+def _updown():
+    # the rig's multisteps_updown logs: 10, 12, 10, 8, 10 mm, 3 s each (15 s run)
+    return Staircase(levels=(10e-3, 12e-3, 10e-3, 8e-3, 10e-3), dwell=3.0)
+
+
+_FACTORIES = {
+    "step": lambda: Step(initial=10e-3, final=12e-3, t_step=1.0, duration=5.0),
+    "stairs": _stairs,
+    "updown": _updown,
+    # the rig's sinusoidal_fast and sinusoidal_slow: 10 +- 2 mm, omega = 3 and 1 rad/s
+    # ("period 2 s" and "6 s"), held at 10 Hz; sinusoidal_slow_linear is the smooth one
+    "sine-fast": lambda: SteppedSine(offset=10e-3, amplitude=2e-3, omega=3.0),
+    "sine-slow": lambda: SteppedSine(offset=10e-3, amplitude=2e-3, omega=1.0),
+    "sine-smooth": lambda: Sine(offset=10e-3, amplitude=2e-3, omega=1.0),
+    "square": lambda: Square(offset=15e-3, amplitude=1.5e-3, frequency=0.5, duration=6.0),
+}
+
+#: Names accepted by :func:`reference_by_name` (plus ``file:PATH``).
+REFERENCE_NAMES = tuple(_FACTORIES)
+
+
+def reference_by_name(name: str):
+    """A standard reference by name, or ``file:PATH`` to load one."""
+    if name.startswith("file:"):
+        return load_reference(name[5:])
+    try:
+        return _FACTORIES[name]()
+    except KeyError:
+        raise ParameterError(
+            f"unknown reference {name!r}; allowed: {', '.join(REFERENCE_NAMES)} or file:PATH"
+        ) from None
+
+
+def load_reference(path) -> Sampled:
+    """Load a reference from CSV (``t``/``time`` and ``r``/``reference`` columns) or ``.mat``."""
+    path = Path(path)
+    if not path.exists():
+        raise DataFormatError(f"{path}: no such file")
+    if path.suffix.lower() == ".mat":
+        from scipy.io import loadmat
+
+        data = loadmat(path)
+        if "logouts" in data:
+            arr = np.asarray(data["logouts"], dtype=float)
+            if arr.ndim != 2 or arr.shape[0] < 2:
+                raise DataFormatError(f"{path}: 'logouts' must be an array with >= 2 rows")
+            return Sampled(arr[0], arr[1], source=str(path))
+        for tkey, rkey in (("t", "r"), ("time", "reference")):
+            if tkey in data and rkey in data:
+                return Sampled(np.ravel(data[tkey]), np.ravel(data[rkey]), source=str(path))
+        raise DataFormatError(f"{path}: expected a 'logouts' array or 't' and 'r' variables")
+    if path.suffix.lower() == ".csv":
+        import csv
+
+        with path.open(newline="") as fh:
+            rows = list(csv.DictReader(fh))
+        if not rows:
+            raise DataFormatError(f"{path}: empty CSV")
+        cols = {k.strip().lower(): k for k in rows[0]}
+        tcol = cols.get("t") or cols.get("time")
+        rcol = cols.get("r") or cols.get("reference")
+        if tcol is None or rcol is None:
+            raise DataFormatError(
+                f"{path}: CSV needs columns 't' (or 'time') and 'r' (or 'reference'), "
+                f"found {', '.join(rows[0])}"
+            )
+        try:
+            t = np.array([float(row[tcol]) for row in rows])
+            r = np.array([float(row[rcol]) for row in rows])
+        except ValueError as exc:
+            raise DataFormatError(f"{path}: non-numeric value ({exc})") from None
+        return Sampled(t, r, source=str(path))
+    raise DataFormatError(f"{path}: unknown reference file type; use .csv or .mat")
