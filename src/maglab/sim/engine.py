@@ -68,8 +68,8 @@ class ClosedLoop:
 
 def simulate(plant, loop: ClosedLoop, reference, *, duration: float | None = None,
              x0=None, rng: np.random.Generator | None = None, method: str = "rk4",
-             substeps: int = 4, stop_on_loss: bool = True, loss_time: float = 0.25,
-             estimator_x0=None) -> Trajectory:
+             substeps: int = 2, stop_on_loss: bool = True, loss_time: float = 0.25,
+             estimator_x0=None, engine: str = "auto") -> Trajectory:
     """Run the closed loop ``loop`` around ``plant`` following ``reference`` (a function of t).
 
     Parameters
@@ -87,7 +87,13 @@ def simulate(plant, loop: ClosedLoop, reference, *, duration: float | None = Non
         End the run once the ball has rested on the coil or the floor for ``loss_time`` [s].
     estimator_x0 : (n,), optional
         Initial estimate; default the equilibrium at ``reference(0)``.
+    engine : {"auto", "python", "compiled"}
+        ``"compiled"`` runs the whole loop in numba (needs ``linear_form()`` on the controller
+        and estimator, a built-in plant and sensors without a nonlinear characteristic);
+        ``"auto"`` uses it when possible. Both give the same run.
     """
+    if engine not in ("auto", "python", "compiled"):
+        raise ParameterError(f"simulate: engine must be auto, python or compiled, got {engine!r}")
     if method not in SIM_METHODS:
         raise ParameterError(f"simulate: unknown method {method!r}; allowed: {SIM_METHODS}")
     if not (isinstance(substeps, int) and substeps >= 1):
@@ -101,7 +107,7 @@ def simulate(plant, loop: ClosedLoop, reference, *, duration: float | None = Non
     if not (np.isfinite(duration) and duration > 0):
         raise ParameterError(f"simulate: duration must be > 0, got {duration!r}")
     steps = int(round(duration / Ts))
-    n, m, p = len(plant.states), len(plant.inputs), len(plant.outputs)
+    n, m = len(plant.states), len(plant.inputs)
     ip, iv, mass = mechanics(plant)
     lo, hi = plant.position_bounds
     op0 = equilibrium(plant, position=float(reference(0.0)))
@@ -109,35 +115,74 @@ def simulate(plant, loop: ClosedLoop, reference, *, duration: float | None = Non
     if x.shape != (n,):
         raise ParameterError(f"simulate: x0 must have shape ({n},), got {x.shape}")
     actuator = loop.actuator or default_actuator(plant)
-    sensors = loop.sensors
 
     use_compiled = method == "rk4" and compiled_rhs(plant) is not None
-    if use_compiled:
-        rhs, step_fn = compiled_rhs(plant), rk4_sample_compiled()
+    loss_steps = max(1, int(round(loss_time / Ts)))
+    est_x0 = np.array(op0.x if estimator_x0 is None else estimator_x0, dtype=float)
+    refs = np.array([float(reference(k * Ts)) for k in range(steps)])
+    dvs, dus = np.zeros(steps), np.zeros((steps, m))
+    for d in loop.disturbances:
+        values = np.array([float(d.signal(k * Ts)) for k in range(steps)])
+        if d.kind == "force":
+            dvs += values / mass
+        else:
+            dus[:, d.index] += values
+    whole = _compiled_ready(plant, loop) if use_compiled else None
+    if engine == "compiled" and whole is None:
+        raise ParameterError(
+            "simulate: the compiled engine needs a built-in plant, linear_form() on the controller"
+            " and estimator, and sensors without a nonlinear characteristic"
+        )
+    wall0 = _time.perf_counter()
+    if whole is not None and engine != "python":
+        rec = _run_compiled(plant, loop, whole, x, est_x0, op0, refs, dvs, dus, rng, Ts,
+                            substeps, ip, iv, lo, hi, stop_on_loss, loss_steps)
+        path = "compiled-loop"
     else:
-        rhs, step_fn = python_rhs(plant), rk4_sample
+        rhs, step_fn = ((compiled_rhs(plant), rk4_sample_compiled()) if use_compiled
+                        else (python_rhs(plant), rk4_sample))
+        rec = _run_python(plant, loop, x, est_x0, op0, refs, dvs, dus, rng, Ts, method,
+                          rhs, step_fn, substeps, ip, iv, lo, hi, stop_on_loss, loss_steps)
+        path = "python-loop"
+    T, X, Y, XH, U, R, events, status, contact, solve_times = rec
+    if status == "ok" and contact != 0:
+        status = "stuck-to-coil" if contact < 0 else "levitation-lost"
+    wall = _time.perf_counter() - wall0
+    return Trajectory(
+        time=T, states=X, measurements=Y, estimates=XH, inputs=U, reference=R,
+        events=tuple(events), status=status, plant=plant.name,
+        state_names=tuple(s.name for s in plant.states),
+        input_names=tuple(s.name for s in plant.inputs),
+        output_names=tuple(s.name for s in plant.outputs),
+        position_index=ip, Ts=Ts, u_min=actuator.u_min, u_max=actuator.u_max,
+        solve_times=np.array(solve_times) if solve_times else None,
+        info={"wall_time": wall, "method": method, "substeps": substeps,
+              "compiled_plant": use_compiled, "engine": path},
+    )
 
+
+_WHERE = {-1: "coil", 1: "floor"}
+
+
+def _run_python(plant, loop, x, est_x0, op0, refs, dvs, dus, rng, Ts, method, rhs, step_fn,
+                substeps, ip, iv, lo, hi, stop_on_loss, loss_steps):
+    ctrl, est, sensors = loop.controller, loop.estimator, loop.sensors
+    actuator = loop.actuator or default_actuator(plant)
+    steps, n, m, p = refs.size, x.size, len(plant.inputs), len(plant.outputs)
     ctrl.reset()
     if est is not None:
-        est.reset(np.array(op0.x if estimator_x0 is None else estimator_x0, dtype=float))
+        est.reset(est_x0.copy())
     meas_buf: deque = deque()
     cmd_buf: deque = deque([op0.u.copy()] * loop.control_delay)
     u_prev = op0.u.copy()
-
-    T = np.empty(steps)
-    X = np.empty((steps, n))
-    Y = np.empty((steps, p))
+    T, X, Y, U = np.empty(steps), np.empty((steps, n)), np.empty((steps, p)), np.empty((steps, m))
     XH = np.empty((steps, n)) if est is not None else None
-    U = np.empty((steps, m))
-    R = np.empty(steps)
     events: list[Event] = []
     solve_times: list[float] = []
-    contact, contact_since, status = 0, None, "ok"
-    wall0 = _time.perf_counter()
-    k = 0
+    contact, since, status, k_end = 0, 0, "ok", steps
     for k in range(steps):
         t = k * Ts
-        r = float(reference(t))
+        r = refs[k]
         y_true = plant.h(x, u_prev)
         y = sensors.measure(y_true, rng) if sensors is not None else y_true
         meas_buf.append(y)
@@ -154,50 +199,99 @@ def simulate(plant, loop: ClosedLoop, reference, *, duration: float | None = Non
             solve_times.append(float(info["solve_time"]))
         cmd_buf.append(u_cmd)
         u_applied = cmd_buf.popleft()
-        T[k], X[k], Y[k], U[k], R[k] = t, x, y, u_applied, r
-
-        u_plant, dv = u_applied.copy(), 0.0
-        for d in loop.disturbances:
-            if d.kind == "force":
-                dv += float(d.signal(t)) / mass
-            else:
-                u_plant[d.index] += float(d.signal(t))
+        T[k], X[k], Y[k], U[k] = t, x, y, u_applied
+        u_plant = u_applied + dus[k]
         if method == "rk4":
-            x_next, c = step_fn(rhs, x, u_plant, dv, Ts, substeps, ip, iv, lo, hi)
+            x_next, c = step_fn(rhs, x, u_plant, dvs[k], Ts, substeps, ip, iv, lo, hi)
         else:
-            x_next, c = adaptive_sample(plant, x, u_plant, dv, Ts, ip, iv, lo, hi)
+            x_next, c = adaptive_sample(plant, x, u_plant, dvs[k], Ts, ip, iv, lo, hi)
         u_prev = u_applied
         if not np.all(np.isfinite(x_next)):
             events.append(Event(t + Ts, "diverged", "non-finite state"))
-            status = "diverged"
-            k += 1
+            status, k_end = "diverged", k + 1
             break
         if c != contact:
-            where = {-1: "coil", 1: "floor"}
             if contact != 0:
-                events.append(Event(t + Ts, f"release-{where[contact]}"))
+                events.append(Event(t + Ts, f"release-{_WHERE[contact]}"))
             if c != 0:
-                events.append(Event(t + Ts, f"contact-{where[c]}"))
-                contact_since = t + Ts
+                events.append(Event(t + Ts, f"contact-{_WHERE[c]}"))
+                since = k + 1
             contact = c
         x = np.asarray(x_next, dtype=float)
-        if contact != 0 and stop_on_loss and (t + Ts - contact_since) >= loss_time:
-            k += 1
+        if contact != 0 and stop_on_loss and (k + 1 - since) >= loss_steps:
+            k_end = k + 1
             break
+    XH = None if XH is None else XH[:k_end]
+    return (T[:k_end], X[:k_end], Y[:k_end], XH, U[:k_end], refs[:k_end], events, status,
+            contact, solve_times)
+
+
+def _compiled_ready(plant, loop):
+    """The linear forms and output selection when the compiled loop applies, else None."""
+    from maglab.sim.compiled_loop import output_selection
+
+    ctrl, est = loop.controller, loop.estimator
+    if not hasattr(ctrl, "linear_form") or (est is not None and not hasattr(est, "linear_form")):
+        return None
+    if loop.sensors is not None and any(s.characteristic is not None
+                                        for s in loop.sensors.outputs):
+        return None
+    idx = output_selection(plant)
+    if idx is None:
+        return None
+    cform = ctrl.linear_form()
+    eform = est.linear_form() if est is not None else None
+    if cform is None or (est is not None and eform is None):
+        return None
+    return idx, cform, eform
+
+
+def _run_compiled(plant, loop, ready, x, est_x0, op0, refs, dvs, dus, rng, Ts, substeps, ip,
+                  iv, lo, hi, stop_on_loss, loss_steps):
+    from maglab.sim.compiled_loop import compiled_loop
+
+    idx, cf, ef = ready
+    ctrl, est = loop.controller, loop.estimator
+    ctrl.reset()
+    if est is not None:
+        est.reset(est_x0.copy())
+    steps, n, m, p = refs.size, x.size, len(plant.inputs), len(plant.outputs)
+    sensors = loop.sensors
+    stds = np.array([s.noise_std for s in sensors.outputs]) if sensors is not None else np.zeros(p)
+    if np.any(stds > 0):
+        if rng is None:
+            raise ParameterError("sensor noise needs an rng (numpy.random.default_rng(seed))")
+        noise = rng.standard_normal((steps, p)) * stds
     else:
-        k = steps
-    if status == "ok" and contact != 0:
-        status = "stuck-to-coil" if contact < 0 else "levitation-lost"
-    wall = _time.perf_counter() - wall0
-    return Trajectory(
-        time=T[:k], states=X[:k], measurements=Y[:k],
-        estimates=None if XH is None else XH[:k], inputs=U[:k], reference=R[:k],
-        events=tuple(events), status=status, plant=plant.name,
-        state_names=tuple(s.name for s in plant.states),
-        input_names=tuple(s.name for s in plant.inputs),
-        output_names=tuple(s.name for s in plant.outputs),
-        position_index=ip, Ts=Ts, u_min=actuator.u_min, u_max=actuator.u_max,
-        solve_times=np.array(solve_times) if solve_times else None,
-        info={"wall_time": wall, "method": method, "substeps": substeps,
-              "compiled_plant": use_compiled},
-    )
+        noise = np.zeros((steps, p))
+    inf = np.inf
+    s_quant = np.array([s.quantum or 0.0 for s in sensors.outputs]) if sensors else np.zeros(p)
+    s_low = np.array([-inf if s.low is None else s.low for s in sensors.outputs]) if sensors \
+        else np.full(p, -inf)
+    s_high = np.array([inf if s.high is None else s.high for s in sensors.outputs]) if sensors \
+        else np.full(p, inf)
+    actuator = loop.actuator or default_actuator(plant)
+    has_est = est is not None
+    if has_est:
+        Ae, Be, Le, ce = ef.Ae, ef.Be, ef.Le, ef.ce
+    else:
+        Ae, Be, Le, ce = np.zeros((n, n)), np.zeros((n, m)), np.zeros((n, p)), np.zeros(n)
+    T, X, Y, U, R = (np.empty(steps), np.empty((steps, n)), np.empty((steps, p)),
+                     np.empty((steps, m)), np.empty(steps))
+    XH = np.empty((steps, n))
+    ev_t, ev_code = np.zeros(1000), np.zeros(1000, dtype=np.int64)
+    k_end, st, contact, n_ev = compiled_loop()(
+        compiled_rhs(plant), np.asarray(x, dtype=float), idx, noise, s_quant, s_low, s_high,
+        int(loop.measurement_delay), has_est, np.asarray(est_x0, dtype=float), Ae, Be, Le, ce,
+        ctrl.needs == "state", cf.Ac, cf.Bc, cf.Cc, cf.Dc, cf.w0, cf.u0, cf.xc0, cf.u_min,
+        cf.u_max, actuator.u_min, actuator.u_max, float(actuator.quantum or 0.0),
+        int(loop.control_delay), np.asarray(op0.u, dtype=float), refs, dvs, dus, Ts,
+        int(substeps), ip, iv, float(lo), float(hi), bool(stop_on_loss), int(loss_steps),
+        T, X, Y, XH, U, R, ev_t, ev_code)
+    names = {-1: "contact-coil", 1: "contact-floor", -2: "release-coil", 2: "release-floor",
+             9: "diverged"}
+    events = [Event(float(ev_t[i]), names[int(ev_code[i])],
+                    "non-finite state" if ev_code[i] == 9 else "") for i in range(n_ev)]
+    status = "diverged" if st == 1 else "ok"
+    return (T[:k_end], X[:k_end], Y[:k_end], XH[:k_end] if has_est else None, U[:k_end],
+            R[:k_end], events, status, contact, [])

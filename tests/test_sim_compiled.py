@@ -1,0 +1,69 @@
+"""The compiled loop gives the same run as the Python loop."""
+
+import numpy as np
+import pytest
+
+from maglab.errors import ParameterError
+from maglab.plants import get_plant
+from maglab.sim import (
+    Actuator,
+    ClosedLoop,
+    Disturbance,
+    default_sensors,
+    reference_by_name,
+    simulate,
+)
+from simhelpers import LinearStateFeedback, SteadyKalman
+
+
+@pytest.fixture(scope="module")
+def plant():
+    return get_plant("inteco-rig")
+
+
+@pytest.mark.parametrize("delays", [(0, 0), (2, 1)])
+def test_compiled_equals_python_with_noise_delay_and_disturbance(plant, delays):
+    loop = ClosedLoop(
+        controller=LinearStateFeedback(plant, 0.010, ki=-1000.0),
+        estimator=SteadyKalman(plant, 0.010),
+        sensors=default_sensors(plant),
+        actuator=Actuator(np.array([0.0]), np.array([0.9]), quantum=1e-4),
+        disturbances=(Disturbance("force", lambda t: 0.02 if t > 0.5 else 0.0),),
+        measurement_delay=delays[0],
+        control_delay=delays[1],
+    )
+    ref = reference_by_name("updown")
+    a = simulate(plant, loop, ref, duration=4.0, rng=np.random.default_rng(5), engine="python")
+    b = simulate(plant, loop, ref, duration=4.0, rng=np.random.default_rng(5),
+                 engine="compiled")
+    assert a.info["engine"] == "python-loop" and b.info["engine"] == "compiled-loop"
+    assert a.status == b.status == "ok"
+    np.testing.assert_allclose(b.states, a.states, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(b.inputs, a.inputs, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(b.estimates, a.estimates, rtol=1e-9, atol=1e-12)
+    np.testing.assert_array_equal(b.measurements, a.measurements)
+
+
+def test_auto_picks_the_compiled_loop(plant):
+    loop = ClosedLoop(controller=LinearStateFeedback(plant, 0.010, ki=-1000.0))
+    tr = simulate(plant, loop, reference_by_name("step"))
+    assert tr.info["engine"] == "compiled-loop"
+    assert abs(tr.position[-1] - 0.012) < 1e-5
+
+
+def test_compiled_loop_reports_loss_of_levitation(plant):
+    x0 = np.array([0.026, 0.0, 0.95])
+    loop = ClosedLoop(controller=LinearStateFeedback(plant, 0.010))
+    a = simulate(plant, loop, reference_by_name("step"), x0=x0, engine="compiled")
+    b = simulate(plant, loop, reference_by_name("step"), x0=x0, engine="python")
+    assert a.status == b.status == "levitation-lost"
+    assert [e.kind for e in a.events] == [e.kind for e in b.events]
+    assert a.time.size == b.time.size
+
+
+def test_compiled_engine_refuses_what_it_cannot_run():
+    agh = get_plant("agh")
+    loop = ClosedLoop(controller=LinearStateFeedback(agh, 0.015), sensors=default_sensors(agh))
+    with pytest.raises(ParameterError, match="compiled engine"):
+        simulate(agh, loop, reference_by_name("square"), rng=np.random.default_rng(0),
+                 engine="compiled")
