@@ -119,10 +119,11 @@ def simulate(plant, loop: ClosedLoop, reference, *, duration: float | None = Non
     use_compiled = method == "rk4" and compiled_rhs(plant) is not None
     loss_steps = max(1, int(round(loss_time / Ts)))
     est_x0 = np.array(op0.x if estimator_x0 is None else estimator_x0, dtype=float)
-    refs = np.array([float(reference(k * Ts)) for k in range(steps)])
+    times = np.arange(steps) * Ts
+    refs = _sampled(reference, times, "reference")
     dvs, dus = np.zeros(steps), np.zeros((steps, m))
     for d in loop.disturbances:
-        values = np.array([float(d.signal(k * Ts)) for k in range(steps)])
+        values = _sampled(d.signal, times, "disturbance")
         if d.kind == "force":
             dvs += values / mass
         else:
@@ -162,6 +163,21 @@ def simulate(plant, loop: ClosedLoop, reference, *, duration: float | None = Non
 
 
 _WHERE = {-1: "coil", 1: "floor"}
+
+
+def _sampled(fun, times: np.ndarray, what: str) -> np.ndarray:
+    """``fun`` at every sample time: vectorised when it accepts an array, else per sample."""
+    values = None
+    try:
+        vec = np.asarray(fun(times), dtype=float)
+        values = vec if vec.shape == times.shape else None
+    except (TypeError, ValueError):
+        pass
+    if values is None:
+        values = np.array([float(fun(float(t))) for t in times])
+    if not np.all(np.isfinite(values)):
+        raise ParameterError(f"simulate: the {what} signal has non-finite values")
+    return values
 
 
 def _run_python(plant, loop, x, est_x0, op0, refs, dvs, dus, rng, Ts, method, rhs, step_fn,
