@@ -18,7 +18,7 @@ from maglab.sim import (
     simulate,
 )
 from maglab.sim.integrate import rk4_sample
-from maglab.sim.kernels import compiled_rhs, python_rhs
+from maglab.sim.kernels import compiled_rhs, plant_theta, python_rhs
 from simhelpers import PassThroughEstimator, StateFeedback
 
 
@@ -54,13 +54,14 @@ def test_compiled_kernels_match_plant_f(name, options):
     op = equilibrium(plant, position=lo + 0.3 * (hi - lo) if name == "manna" else
                      {"agh": 0.015}.get(name, 0.010))
     fast, slow = compiled_rhs(plant), python_rhs(plant)
+    theta = plant_theta(plant)
     for _ in range(20):
         x = op.x * (1 + 0.1 * rng.standard_normal(op.x.size)) + 0.01 * rng.standard_normal(
             op.x.size)
         u = op.u * (1 + 0.2 * rng.standard_normal(op.u.size))
         a, b = np.empty_like(x), np.empty_like(x)
-        fast(x, u, 0.3, a)
-        slow(x, u, 0.3, b)
+        fast(x, u, 0.3, theta, a)
+        slow(x, u, 0.3, theta, b)
         np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
 
 
@@ -71,8 +72,9 @@ def test_python_and_compiled_paths_agree(inteco, lqr):
     rhs = compiled_rhs(inteco)
     from maglab.sim.integrate import rk4_sample_compiled
 
-    a, _ = rk4_sample_compiled()(rhs, x0, op.u, 0.0, 1e-3, 4, 0, 1, 0.0, 0.03675)
-    b, _ = rk4_sample(python_rhs(inteco), x0, op.u, 0.0, 1e-3, 4, 0, 1, 0.0, 0.03675)
+    theta = plant_theta(inteco)
+    a, _ = rk4_sample_compiled()(rhs, x0, op.u, 0.0, 1e-3, 4, 0, 1, 0.0, 0.03675, theta)
+    b, _ = rk4_sample(python_rhs(inteco), x0, op.u, 0.0, 1e-3, 4, 0, 1, 0.0, 0.03675, theta)
     np.testing.assert_allclose(a, b, rtol=1e-13)
 
 

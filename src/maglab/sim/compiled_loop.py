@@ -40,12 +40,12 @@ def compiled_loop():
         return _CACHE["loop"]
     from numba import njit
 
-    from maglab.sim.integrate import rk4_sample_compiled
+    from maglab.sim.integrate import rk4_inplace_compiled
 
-    rk4 = rk4_sample_compiled()
+    rk4 = rk4_inplace_compiled()
 
     @njit(cache=False)
-    def loop(rhs, x0, out_idx, noise, s_quant, s_low, s_high, meas_delay,
+    def loop(rhs, theta, x0, out_idx, noise, s_quant, s_low, s_high, meas_delay,
              has_est, xh0, Ae, Be, Le, ce,
              needs_state, Ac, Bc, Cc, Dc, w0, u0c, xc0, cu_min, cu_max,
              a_min, a_max, a_quant, ctrl_delay, u_init,
@@ -71,6 +71,9 @@ def compiled_loop():
         u = np.zeros(m)
         up = np.zeros(m)
         xn = np.zeros(n)
+        xcn = np.zeros(nc)
+        x_next = np.zeros(n)
+        work = np.zeros((5, n))
         contact = 0
         since = 0
         n_ev = 0
@@ -91,7 +94,6 @@ def compiled_loop():
             ybuf[k % (meas_delay + 1)] = y
             yk = ybuf[(k - meas_delay) % (meas_delay + 1)] if k >= meas_delay else ybuf[0]
             if has_est:
-                xn[:] = ce
                 for i in range(n):
                     acc = ce[i]
                     for j in range(n):
@@ -122,7 +124,6 @@ def compiled_loop():
                 if a_quant > 0:
                     acc = np.round(acc / a_quant) * a_quant
                 u[i] = min(max(acc, a_min[i]), a_max[i])
-            xcn = np.zeros(nc)
             for i in range(nc):
                 acc = 0.0
                 for j in range(nc):
@@ -141,7 +142,8 @@ def compiled_loop():
             R[k] = ref[k]
             for i in range(m):
                 up[i] = ua[i] + du[k, i]
-            x_next, c = rk4(rhs, x, up, dv[k], Ts, substeps, ip, iv, lo, hi)
+            x_next[:] = x
+            c = rk4(rhs, x_next, up, dv[k], Ts, substeps, ip, iv, lo, hi, work, theta)
             u_prev[:] = ua
             finite = True
             for i in range(n):

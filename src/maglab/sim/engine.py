@@ -24,7 +24,7 @@ from maglab.errors import ParameterError
 from maglab.linear import equilibrium
 from maglab.sim.actuators import Actuator, Disturbance, default_actuator
 from maglab.sim.integrate import adaptive_sample, rk4_sample, rk4_sample_compiled
-from maglab.sim.kernels import compiled_rhs, mechanics, python_rhs
+from maglab.sim.kernels import compiled_rhs, mechanics, plant_theta, python_rhs
 from maglab.sim.sensors import SensorModel
 from maglab.sim.trajectory import Event, Trajectory
 
@@ -183,6 +183,8 @@ def _sampled(fun, times: np.ndarray, what: str) -> np.ndarray:
 def _run_python(plant, loop, x, est_x0, op0, refs, dvs, dus, rng, Ts, method, rhs, step_fn,
                 substeps, ip, iv, lo, hi, stop_on_loss, loss_steps):
     ctrl, est, sensors = loop.controller, loop.estimator, loop.sensors
+    theta = plant_theta(plant)
+    theta = np.zeros(1) if theta is None else theta
     actuator = loop.actuator or default_actuator(plant)
     steps, n, m, p = refs.size, x.size, len(plant.inputs), len(plant.outputs)
     ctrl.reset()
@@ -218,7 +220,7 @@ def _run_python(plant, loop, x, est_x0, op0, refs, dvs, dus, rng, Ts, method, rh
         T[k], X[k], Y[k], U[k] = t, x, y, u_applied
         u_plant = u_applied + dus[k]
         if method == "rk4":
-            x_next, c = step_fn(rhs, x, u_plant, dvs[k], Ts, substeps, ip, iv, lo, hi)
+            x_next, c = step_fn(rhs, x, u_plant, dvs[k], Ts, substeps, ip, iv, lo, hi, theta)
         else:
             x_next, c = adaptive_sample(plant, x, u_plant, dvs[k], Ts, ip, iv, lo, hi)
         u_prev = u_applied
@@ -297,7 +299,8 @@ def _run_compiled(plant, loop, ready, x, est_x0, op0, refs, dvs, dus, rng, Ts, s
     XH = np.empty((steps, n))
     ev_t, ev_code = np.zeros(1000), np.zeros(1000, dtype=np.int64)
     k_end, st, contact, n_ev = compiled_loop()(
-        compiled_rhs(plant), np.asarray(x, dtype=float), idx, noise, s_quant, s_low, s_high,
+        compiled_rhs(plant), plant_theta(plant), np.asarray(x, dtype=float), idx, noise,
+        s_quant, s_low, s_high,
         int(loop.measurement_delay), has_est, np.asarray(est_x0, dtype=float), Ae, Be, Le, ce,
         ctrl.needs == "state", cf.Ac, cf.Bc, cf.Cc, cf.Dc, cf.w0, cf.u0, cf.xc0, cf.u_min,
         cf.u_max, actuator.u_min, actuator.u_max, float(actuator.quantum or 0.0),

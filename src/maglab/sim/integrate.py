@@ -16,7 +16,7 @@ from scipy.integrate import solve_ivp
 __all__ = ["rk4_sample", "rk4_sample_compiled", "adaptive_sample"]
 
 
-def rk4_sample(rhs, x, u, dv, Ts, substeps, ip, iv, lo, hi):
+def rk4_sample(rhs, x, u, dv, Ts, substeps, ip, iv, lo, hi, theta=None):
     """Advance ``x`` by ``Ts`` with RK4; returns ``(x_next, contact)`` with contact -1 (coil),
     0 (free) or +1 (floor) after the last sub-step."""
     h = Ts / substeps
@@ -25,10 +25,10 @@ def rk4_sample(rhs, x, u, dv, Ts, substeps, ip, iv, lo, hi):
     x = x.copy()
     contact = 0
     for _ in range(substeps):
-        rhs(x, u, dv, k1)
-        rhs(x + 0.5 * h * k1, u, dv, k2)
-        rhs(x + 0.5 * h * k2, u, dv, k3)
-        rhs(x + h * k3, u, dv, k4)
+        rhs(x, u, dv, theta, k1)
+        rhs(x + 0.5 * h * k1, u, dv, theta, k2)
+        rhs(x + 0.5 * h * k2, u, dv, theta, k3)
+        rhs(x + h * k3, u, dv, theta, k4)
         x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
         contact = _clamp(x, ip, iv, lo, hi)
     return x, contact
@@ -55,28 +55,48 @@ def rk4_sample_compiled():
         return _COMPILED["rk4"]
     from numba import njit
 
+    inplace = rk4_inplace_compiled()
+
     @njit(cache=False)
-    def rk4(rhs, x, u, dv, Ts, substeps, ip, iv, lo, hi):
+    def rk4(rhs, x, u, dv, Ts, substeps, ip, iv, lo, hi, theta):
+        n = x.size
+        work = np.empty((5, n))
+        out = x.copy()
+        contact = inplace(rhs, out, u, dv, Ts, substeps, ip, iv, lo, hi, work, theta)
+        return out, contact
+
+    _COMPILED["rk4"] = rk4
+    return rk4
+
+
+def rk4_inplace_compiled():
+    """Allocation-free RK4 over one sample: ``x`` is advanced in place, ``work`` is a
+    ``(5, n)`` scratch array; returns the contact flag."""
+    if "inplace" in _COMPILED:
+        return _COMPILED["inplace"]
+    from numba import njit
+
+    @njit(cache=False)
+    def rk4_inplace(rhs, x, u, dv, Ts, substeps, ip, iv, lo, hi, work, theta):
         h = Ts / substeps
         n = x.size
-        k1 = np.empty(n)
-        k2 = np.empty(n)
-        k3 = np.empty(n)
-        k4 = np.empty(n)
-        tmp = np.empty(n)
-        x = x.copy()
+        k1 = work[0]
+        k2 = work[1]
+        k3 = work[2]
+        k4 = work[3]
+        tmp = work[4]
         contact = 0
         for _ in range(substeps):
-            rhs(x, u, dv, k1)
+            rhs(x, u, dv, theta, k1)
             for i in range(n):
                 tmp[i] = x[i] + 0.5 * h * k1[i]
-            rhs(tmp, u, dv, k2)
+            rhs(tmp, u, dv, theta, k2)
             for i in range(n):
                 tmp[i] = x[i] + 0.5 * h * k2[i]
-            rhs(tmp, u, dv, k3)
+            rhs(tmp, u, dv, theta, k3)
             for i in range(n):
                 tmp[i] = x[i] + h * k3[i]
-            rhs(tmp, u, dv, k4)
+            rhs(tmp, u, dv, theta, k4)
             for i in range(n):
                 x[i] += (h / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
             contact = 0
@@ -88,10 +108,10 @@ def rk4_sample_compiled():
                 x[ip] = hi
                 x[iv] = 0.0
                 contact = 1
-        return x, contact
+        return contact
 
-    _COMPILED["rk4"] = rk4
-    return rk4
+    _COMPILED["inplace"] = rk4_inplace
+    return rk4_inplace
 
 
 def adaptive_sample(plant, x, u, dv, Ts, ip, iv, lo, hi, *, rtol=1e-11, atol=1e-14):

@@ -1,8 +1,10 @@
 """Compiled right-hand sides of the plants for the simulator's fixed-step integrator.
 
-For each plant kind a numba-compiled ``rhs(x, u, dv, out)`` is built once per parameter set:
-it writes ``f(x, u)`` into ``out`` with ``dv`` added to the velocity derivative (a disturbance
-acceleration). The formulas are those of ``maglab.plants`` (the tests compare both on random
+For each plant kind (and model option) a numba-compiled ``rhs(x, u, dv, theta, out)`` is built
+once: it writes ``f(x, u)`` into ``out`` with ``dv`` added to the velocity derivative (a
+disturbance acceleration). The physical parameters come in the vector ``theta`` (see
+:func:`plant_theta`), so one compiled kernel serves every preset and every parameter sample
+of a batch. The formulas are those of ``maglab.plants`` (the tests compare both on random
 states); plants without a kernel fall back to their Python ``f``.
 """
 
@@ -11,7 +13,9 @@ from __future__ import annotations
 import math
 from functools import lru_cache
 
-__all__ = ["compiled_rhs", "python_rhs", "mechanics"]
+import numpy as np
+
+__all__ = ["compiled_rhs", "python_rhs", "mechanics", "plant_theta"]
 
 
 def mechanics(plant) -> tuple[int, int, float]:
@@ -22,83 +26,97 @@ def mechanics(plant) -> tuple[int, int, float]:
 
 
 def python_rhs(plant):
-    """A kernel-compatible wrapper around ``plant.f`` (slow path)."""
+    """A kernel-compatible wrapper around ``plant.f`` (slow path; ``theta`` is ignored)."""
     _, iv, _ = mechanics(plant)
 
-    def rhs(x, u, dv, out):
+    def rhs(x, u, dv, theta, out):
         out[:] = plant.f(x, u)
         out[iv] += dv
 
     return rhs
 
 
+def plant_theta(plant) -> np.ndarray | None:
+    """The parameter vector the compiled kernel of ``plant`` reads, or None without kernel."""
+    kind = type(plant).__name__
+    p = plant.params
+    if kind == "IntecoPlant":
+        return np.array([p.m, p.g, p.R, p.L0, p.az, p.Lz, p.aI, p.bI, p.LI, p.k, p.c, p.V_min,
+                         p.gap, p.drag_area])
+    if kind == "AghPlant":
+        return np.array([p.m, p.g, p.T, p.k, p.uc, p.Lc, p.a, p.b])
+    if kind == "MannaPlant":
+        return np.array([p.R, p.L, p.M, p.g])
+    return None
+
+
 def compiled_rhs(plant):
-    """The compiled kernel of ``plant``, or ``None`` when none exists (or numba is missing)."""
+    """The compiled kernel of ``plant`` (takes ``theta``), or ``None`` when none exists."""
     try:
         import numba  # noqa: F401
     except ImportError:  # pragma: no cover - numba is a dependency
         return None
     kind = type(plant).__name__
-    p = plant.params
     if kind == "IntecoPlant":
-        key = (p.m, p.g, p.R, p.L0, p.az, p.Lz, p.aI, p.bI, p.LI, p.k, p.c, p.V_min, p.gap,
-               p.drag_area, plant.model == "full", plant.coils == "double")
-        return _inteco_kernel(*key)
+        return _inteco_kernel(plant.model == "full", plant.coils == "double")
     if kind == "AghPlant":
-        return _agh_kernel(p.m, p.g, p.T, p.k, p.uc, p.Lc, p.a, p.b)
+        return _agh_kernel()
     if kind == "MannaPlant":
-        return _manna_kernel(p.R, p.L, p.M, p.g)
+        return _manna_kernel()
     return None
 
 
-@lru_cache(maxsize=64)
-def _inteco_kernel(m, g, R, L0, az, Lz, aI, bI, LI, k, c, V_min, gap, drag, full, double):
+@lru_cache(maxsize=8)
+def _inteco_kernel(full: bool, double: bool):
     from numba import njit
 
-    U_min = (V_min - c) / k
-    I_idle = V_min / R
-
-    @njit(cache=False, fastmath=False)
-    def coil_rate(d, sign, v, I, U):
-        lpos = Lz * math.exp(-az * d)
+    @njit(cache=False)
+    def coil_rate(e_pos, sign, v, I, U, theta):
+        R, L0, az, Lz, aI, bI, LI = theta[2], theta[3], theta[4], theta[5], theta[6], theta[7], \
+            theta[8]
+        k, c, V_min = theta[9], theta[10], theta[11]
+        lpos = Lz * e_pos
         s = aI * I - bI
         L = L0 + lpos + LI * math.atan(s)
-        V = k * U + c if U >= U_min else V_min
+        V = k * U + c if U >= (V_min - c) / k else V_min  # eq. (13)
         drive = -R * I + V
         if not full:
-            return drive / L
+            return drive / L  # eq. (14)
         q = 1.0 + s * s
         d1 = LI * aI / q
         d2 = -2.0 * LI * aI * aI * s / (q * q)
-        Lzd = sign * az * lpos
-        return (drive - Lzd * v * I) / (0.5 * d2 * I * I + 2.0 * d1 * I + L)
+        return (drive - sign * az * lpos * v * I) / (0.5 * d2 * I * I + 2.0 * d1 * I + L)
 
-    @njit(cache=False, fastmath=False)
-    def rhs(x, u, dv, out):
+    @njit(cache=False)
+    def rhs(x, u, dv, theta, out):
+        m, g, R, az, Lz, V_min, gap, drag = (theta[0], theta[1], theta[2], theta[4], theta[5],
+                                              theta[11], theta[12], theta[13])
         z = x[0]
         v = x[1]
         I1 = x[2]
-        I2 = x[3] if double else I_idle
-        f_up = -0.5 * az * Lz * math.exp(-az * z) * I1 * I1
-        f_low = 0.5 * az * Lz * math.exp(-az * (gap - z)) * I2 * I2
-        force = f_up + f_low + m * g
+        I2 = x[3] if double else V_min / R
+        e_up = math.exp(-az * z)
+        e_low = math.exp(-az * gap) / e_up  # exp(-az (gap - z)) from the same exponential
+        force = -0.5 * az * Lz * e_up * I1 * I1 + 0.5 * az * Lz * e_low * I2 * I2 + m * g
         if full:
             force -= 0.5 * drag * v * abs(v)
         out[0] = v
         out[1] = force / m + dv
-        out[2] = coil_rate(z, -1.0, v, I1, u[0])
+        out[2] = coil_rate(e_up, -1.0, v, I1, u[0], theta)
         if double:
-            out[3] = coil_rate(gap - z, 1.0, v, I2, u[1])
+            out[3] = coil_rate(e_low, 1.0, v, I2, u[1], theta)
 
     return rhs
 
 
-@lru_cache(maxsize=16)
-def _agh_kernel(m, g, T, k, uc, Lc, a, b):
+@lru_cache(maxsize=1)
+def _agh_kernel():
     from numba import njit
 
     @njit(cache=False)
-    def rhs(x, u, dv, out):
+    def rhs(x, u, dv, theta, out):
+        m, g, T, k, uc, Lc, a, b = (theta[0], theta[1], theta[2], theta[3], theta[4], theta[5],
+                                    theta[6], theta[7])
         den = a * x[0] + b
         out[0] = x[1]
         out[1] = g - Lc * a / (den * den) * x[2] * x[2] / (2.0 * m) + dv
@@ -107,12 +125,13 @@ def _agh_kernel(m, g, T, k, uc, Lc, a, b):
     return rhs
 
 
-@lru_cache(maxsize=16)
-def _manna_kernel(R, L, M, g):
+@lru_cache(maxsize=1)
+def _manna_kernel():
     from numba import njit
 
     @njit(cache=False)
-    def rhs(x, u, dv, out):
+    def rhs(x, u, dv, theta, out):
+        R, L, M, g = theta[0], theta[1], theta[2], theta[3]
         out[0] = (u[0] - R * x[0]) / L
         out[1] = x[2]
         out[2] = g - x[0] * x[0] / (M * x[1]) + dv
