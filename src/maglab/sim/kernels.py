@@ -41,8 +41,9 @@ def plant_theta(plant) -> np.ndarray | None:
     kind = type(plant).__name__
     p = plant.params
     if kind == "IntecoPlant":
+        # derived constants last: the dead-zone end and exp(-az gap)
         return np.array([p.m, p.g, p.R, p.L0, p.az, p.Lz, p.aI, p.bI, p.LI, p.k, p.c, p.V_min,
-                         p.gap, p.drag_area])
+                         p.gap, p.drag_area, p.U_min, math.exp(-p.az * p.gap)])
     if kind == "AghPlant":
         return np.array([p.m, p.g, p.T, p.k, p.uc, p.Lc, p.a, p.b])
     if kind == "MannaPlant":
@@ -78,7 +79,7 @@ def _inteco_kernel(full: bool, double: bool):
         lpos = Lz * e_pos
         s = aI * I - bI
         L = L0 + lpos + LI * math.atan(s)
-        V = k * U + c if U >= (V_min - c) / k else V_min  # eq. (13)
+        V = k * U + c if U >= theta[14] else V_min  # eq. (13), theta[14] = U_min
         drive = -R * I + V
         if not full:
             return drive / L  # eq. (14)
@@ -89,14 +90,14 @@ def _inteco_kernel(full: bool, double: bool):
 
     @njit(cache=False)
     def rhs(x, u, dv, theta, out):
-        m, g, R, az, Lz, V_min, gap, drag = (theta[0], theta[1], theta[2], theta[4], theta[5],
-                                              theta[11], theta[12], theta[13])
+        m, g, R, az, Lz, V_min, drag = (theta[0], theta[1], theta[2], theta[4], theta[5],
+                                         theta[11], theta[13])
         z = x[0]
         v = x[1]
         I1 = x[2]
         I2 = x[3] if double else V_min / R
         e_up = math.exp(-az * z)
-        e_low = math.exp(-az * gap) / e_up  # exp(-az (gap - z)) from the same exponential
+        e_low = theta[15] / e_up  # exp(-az (gap - z)) = exp(-az gap) / exp(-az z)
         force = -0.5 * az * Lz * e_up * I1 * I1 + 0.5 * az * Lz * e_low * I2 * I2 + m * g
         if full:
             force -= 0.5 * drag * v * abs(v)
