@@ -17,8 +17,8 @@ from maglab.sim import (
     reference_by_name,
     simulate,
 )
-from maglab.sim.integrate import rk4_sample
-from maglab.sim.kernels import compiled_rhs, plant_theta, python_rhs
+from maglab.sim.integrate import rk4_inplace, rk4_sample
+from maglab.sim.kernels import plant_kind, plant_theta, python_rhs, rhs
 from simhelpers import PassThroughEstimator, StateFeedback
 
 
@@ -53,15 +53,14 @@ def test_compiled_kernels_match_plant_f(name, options):
     lo, hi = plant.position_bounds
     op = equilibrium(plant, position=lo + 0.3 * (hi - lo) if name == "manna" else
                      {"agh": 0.015}.get(name, 0.010))
-    fast, slow = compiled_rhs(plant), python_rhs(plant)
-    theta = plant_theta(plant)
+    kind, theta, slow = plant_kind(plant), plant_theta(plant), python_rhs(plant)
     for _ in range(20):
         x = op.x * (1 + 0.1 * rng.standard_normal(op.x.size)) + 0.01 * rng.standard_normal(
             op.x.size)
         u = op.u * (1 + 0.2 * rng.standard_normal(op.u.size))
         a, b = np.empty_like(x), np.empty_like(x)
-        fast(x, u, 0.3, theta, a)
-        slow(x, u, 0.3, theta, b)
+        rhs(kind, x, u, 0.3, theta, a)
+        slow(x, u, 0.3, b)
         np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
 
 
@@ -69,12 +68,10 @@ def test_python_and_compiled_paths_agree(inteco, lqr):
     op = equilibrium(inteco, z=0.010)
     x0 = op.x.copy()
     x0[0] = 0.0105
-    rhs = compiled_rhs(inteco)
-    from maglab.sim.integrate import rk4_sample_compiled
-
-    theta = plant_theta(inteco)
-    a, _ = rk4_sample_compiled()(rhs, x0, op.u, 0.0, 1e-3, 4, 0, 1, 0.0, 0.03675, theta)
-    b, _ = rk4_sample(python_rhs(inteco), x0, op.u, 0.0, 1e-3, 4, 0, 1, 0.0, 0.03675, theta)
+    a = x0.copy()
+    rk4_inplace(plant_kind(inteco), plant_theta(inteco), a, op.u, 0.0, 1e-3, 4, 0, 1, 0.0,
+                0.03675, np.empty((5, 3)))
+    b, _ = rk4_sample(python_rhs(inteco), x0, op.u, 0.0, 1e-3, 4, 0, 1, 0.0, 0.03675)
     np.testing.assert_allclose(a, b, rtol=1e-13)
 
 

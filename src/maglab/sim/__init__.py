@@ -1,6 +1,7 @@
 """The sampled-data closed-loop simulator: references, sensors, actuators, contact, metrics."""
 
 from maglab.sim.actuators import Actuator, Disturbance, default_actuator
+from maglab.sim.batch import BatchResult, simulate_batch
 from maglab.sim.engine import SIM_METHODS, ClosedLoop, simulate
 from maglab.sim.metrics import tracking_metrics
 from maglab.sim.references import (
@@ -21,6 +22,7 @@ from maglab.sim.trajectory import STATUSES, Event, Trajectory
 __all__ = [
     "ADC_12BIT_10V",
     "Actuator",
+    "BatchResult",
     "ClosedLoop",
     "Constant",
     "Disturbance",
@@ -42,5 +44,6 @@ __all__ = [
     "load_reference",
     "reference_by_name",
     "simulate",
+    "simulate_batch",
     "tracking_metrics",
 ]

@@ -23,8 +23,8 @@ import numpy as np
 from maglab.errors import ParameterError
 from maglab.linear import equilibrium
 from maglab.sim.actuators import Actuator, Disturbance, default_actuator
-from maglab.sim.integrate import adaptive_sample, rk4_sample, rk4_sample_compiled
-from maglab.sim.kernels import compiled_rhs, mechanics, plant_theta, python_rhs
+from maglab.sim.integrate import adaptive_sample, rk4_inplace, rk4_sample
+from maglab.sim.kernels import mechanics, plant_kind, plant_theta, python_rhs
 from maglab.sim.sensors import SensorModel
 from maglab.sim.trajectory import Event, Trajectory
 
@@ -116,7 +116,7 @@ def simulate(plant, loop: ClosedLoop, reference, *, duration: float | None = Non
         raise ParameterError(f"simulate: x0 must have shape ({n},), got {x.shape}")
     actuator = loop.actuator or default_actuator(plant)
 
-    use_compiled = method == "rk4" and compiled_rhs(plant) is not None
+    use_compiled = method == "rk4" and plant_kind(plant) is not None
     loss_steps = max(1, int(round(loss_time / Ts)))
     est_x0 = np.array(op0.x if estimator_x0 is None else estimator_x0, dtype=float)
     times = np.arange(steps) * Ts
@@ -140,10 +140,8 @@ def simulate(plant, loop: ClosedLoop, reference, *, duration: float | None = Non
                             substeps, ip, iv, lo, hi, stop_on_loss, loss_steps)
         path = "compiled-loop"
     else:
-        rhs, step_fn = ((compiled_rhs(plant), rk4_sample_compiled()) if use_compiled
-                        else (python_rhs(plant), rk4_sample))
         rec = _run_python(plant, loop, x, est_x0, op0, refs, dvs, dus, rng, Ts, method,
-                          rhs, step_fn, substeps, ip, iv, lo, hi, stop_on_loss, loss_steps)
+                          use_compiled, substeps, ip, iv, lo, hi, stop_on_loss, loss_steps)
         path = "python-loop"
     T, X, Y, XH, U, R, events, status, contact, solve_times = rec
     if status == "ok" and contact != 0:
@@ -180,11 +178,13 @@ def _sampled(fun, times: np.ndarray, what: str) -> np.ndarray:
     return values
 
 
-def _run_python(plant, loop, x, est_x0, op0, refs, dvs, dus, rng, Ts, method, rhs, step_fn,
+def _run_python(plant, loop, x, est_x0, op0, refs, dvs, dus, rng, Ts, method, compiled,
                 substeps, ip, iv, lo, hi, stop_on_loss, loss_steps):
     ctrl, est, sensors = loop.controller, loop.estimator, loop.sensors
-    theta = plant_theta(plant)
-    theta = np.zeros(1) if theta is None else theta
+    if compiled:
+        kind, theta, work = plant_kind(plant), plant_theta(plant), np.empty((5, x.size))
+    else:
+        f = python_rhs(plant)
     actuator = loop.actuator or default_actuator(plant)
     steps, n, m, p = refs.size, x.size, len(plant.inputs), len(plant.outputs)
     ctrl.reset()
@@ -219,8 +219,12 @@ def _run_python(plant, loop, x, est_x0, op0, refs, dvs, dus, rng, Ts, method, rh
         u_applied = cmd_buf.popleft()
         T[k], X[k], Y[k], U[k] = t, x, y, u_applied
         u_plant = u_applied + dus[k]
-        if method == "rk4":
-            x_next, c = step_fn(rhs, x, u_plant, dvs[k], Ts, substeps, ip, iv, lo, hi, theta)
+        if method == "rk4" and compiled:
+            x_next = x.copy()
+            c = rk4_inplace(kind, theta, x_next, u_plant, dvs[k], Ts, substeps, ip, iv, lo, hi,
+                            work)
+        elif method == "rk4":
+            x_next, c = rk4_sample(f, x, u_plant, dvs[k], Ts, substeps, ip, iv, lo, hi)
         else:
             x_next, c = adaptive_sample(plant, x, u_plant, dvs[k], Ts, ip, iv, lo, hi)
         u_prev = u_applied
@@ -266,7 +270,7 @@ def _compiled_ready(plant, loop):
 
 def _run_compiled(plant, loop, ready, x, est_x0, op0, refs, dvs, dus, rng, Ts, substeps, ip,
                   iv, lo, hi, stop_on_loss, loss_steps):
-    from maglab.sim.compiled_loop import compiled_loop
+    from maglab.sim.compiled_loop import run_loop
 
     idx, cf, ef = ready
     ctrl, est = loop.controller, loop.estimator
@@ -298,8 +302,8 @@ def _run_compiled(plant, loop, ready, x, est_x0, op0, refs, dvs, dus, rng, Ts, s
                      np.empty((steps, m)), np.empty(steps))
     XH = np.empty((steps, n))
     ev_t, ev_code = np.zeros(1000), np.zeros(1000, dtype=np.int64)
-    k_end, st, contact, n_ev = compiled_loop()(
-        compiled_rhs(plant), plant_theta(plant), np.asarray(x, dtype=float), idx, noise,
+    k_end, st, contact, n_ev = run_loop(
+        plant_kind(plant), plant_theta(plant), np.asarray(x, dtype=float), idx, noise,
         s_quant, s_low, s_high,
         int(loop.measurement_delay), has_est, np.asarray(est_x0, dtype=float), Ae, Be, Le, ce,
         ctrl.needs == "state", cf.Ac, cf.Bc, cf.Cc, cf.Dc, cf.w0, cf.u0, cf.xc0, cf.u_min,

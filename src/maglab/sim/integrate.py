@@ -11,107 +11,71 @@ tests against an adaptive reference (``solve_ivp``, tight tolerances).
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 from scipy.integrate import solve_ivp
 
-__all__ = ["rk4_sample", "rk4_sample_compiled", "adaptive_sample"]
+from maglab.sim.kernels import rhs
+
+__all__ = ["rk4_sample", "rk4_inplace", "adaptive_sample"]
 
 
-def rk4_sample(rhs, x, u, dv, Ts, substeps, ip, iv, lo, hi, theta=None):
-    """Advance ``x`` by ``Ts`` with RK4; returns ``(x_next, contact)`` with contact -1 (coil),
-    0 (free) or +1 (floor) after the last sub-step."""
+def rk4_sample(f, x, u, dv, Ts, substeps, ip, iv, lo, hi):
+    """Python RK4 over one sample with ``f(x, u, dv, out)``; returns ``(x_next, contact)``,
+    contact -1 (coil), 0 (free) or +1 (floor) after the last sub-step."""
     h = Ts / substeps
     n = x.size
     k1, k2, k3, k4 = (np.empty(n) for _ in range(4))
-    x = x.copy()
+    x = np.array(x, dtype=float)
     contact = 0
     for _ in range(substeps):
-        rhs(x, u, dv, theta, k1)
-        rhs(x + 0.5 * h * k1, u, dv, theta, k2)
-        rhs(x + 0.5 * h * k2, u, dv, theta, k3)
-        rhs(x + h * k3, u, dv, theta, k4)
+        f(x, u, dv, k1)
+        f(x + 0.5 * h * k1, u, dv, k2)
+        f(x + 0.5 * h * k2, u, dv, k3)
+        f(x + h * k3, u, dv, k4)
         x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-        contact = _clamp(x, ip, iv, lo, hi)
+        contact = 0
+        if x[ip] < lo:
+            x[ip], x[iv], contact = lo, 0.0, -1
+        elif x[ip] > hi:
+            x[ip], x[iv], contact = hi, 0.0, 1
     return x, contact
 
 
-def _clamp(x, ip, iv, lo, hi) -> int:
-    if x[ip] < lo:
-        x[ip] = lo
-        x[iv] = 0.0
-        return -1
-    if x[ip] > hi:
-        x[ip] = hi
-        x[iv] = 0.0
-        return 1
-    return 0
-
-
-_COMPILED = {}
-
-
-def rk4_sample_compiled():
-    """The numba version of :func:`rk4_sample` (same signature; ``rhs`` must be compiled)."""
-    if "rk4" in _COMPILED:
-        return _COMPILED["rk4"]
-    from numba import njit
-
-    inplace = rk4_inplace_compiled()
-
-    @njit(cache=False)
-    def rk4(rhs, x, u, dv, Ts, substeps, ip, iv, lo, hi, theta):
-        n = x.size
-        work = np.empty((5, n))
-        out = x.copy()
-        contact = inplace(rhs, out, u, dv, Ts, substeps, ip, iv, lo, hi, work, theta)
-        return out, contact
-
-    _COMPILED["rk4"] = rk4
-    return rk4
-
-
-def rk4_inplace_compiled():
-    """Allocation-free RK4 over one sample: ``x`` is advanced in place, ``work`` is a
-    ``(5, n)`` scratch array; returns the contact flag."""
-    if "inplace" in _COMPILED:
-        return _COMPILED["inplace"]
-    from numba import njit
-
-    @njit(cache=False)
-    def rk4_inplace(rhs, x, u, dv, Ts, substeps, ip, iv, lo, hi, work, theta):
-        h = Ts / substeps
-        n = x.size
-        k1 = work[0]
-        k2 = work[1]
-        k3 = work[2]
-        k4 = work[3]
-        tmp = work[4]
+@njit(cache=True)
+def rk4_inplace(kind, theta, x, u, dv, Ts, substeps, ip, iv, lo, hi, work):
+    """Compiled, allocation-free RK4 over one sample: ``x`` is advanced in place, ``work`` is
+    a ``(5, n)`` scratch array; returns the contact flag."""
+    h = Ts / substeps
+    n = x.size
+    k1 = work[0]
+    k2 = work[1]
+    k3 = work[2]
+    k4 = work[3]
+    tmp = work[4]
+    contact = 0
+    for _ in range(substeps):
+        rhs(kind, x, u, dv, theta, k1)
+        for i in range(n):
+            tmp[i] = x[i] + 0.5 * h * k1[i]
+        rhs(kind, tmp, u, dv, theta, k2)
+        for i in range(n):
+            tmp[i] = x[i] + 0.5 * h * k2[i]
+        rhs(kind, tmp, u, dv, theta, k3)
+        for i in range(n):
+            tmp[i] = x[i] + h * k3[i]
+        rhs(kind, tmp, u, dv, theta, k4)
+        for i in range(n):
+            x[i] += (h / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
         contact = 0
-        for _ in range(substeps):
-            rhs(x, u, dv, theta, k1)
-            for i in range(n):
-                tmp[i] = x[i] + 0.5 * h * k1[i]
-            rhs(tmp, u, dv, theta, k2)
-            for i in range(n):
-                tmp[i] = x[i] + 0.5 * h * k2[i]
-            rhs(tmp, u, dv, theta, k3)
-            for i in range(n):
-                tmp[i] = x[i] + h * k3[i]
-            rhs(tmp, u, dv, theta, k4)
-            for i in range(n):
-                x[i] += (h / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-            contact = 0
-            if x[ip] < lo:
-                x[ip] = lo
-                x[iv] = 0.0
-                contact = -1
-            elif x[ip] > hi:
-                x[ip] = hi
-                x[iv] = 0.0
-                contact = 1
-        return contact
-
-    _COMPILED["inplace"] = rk4_inplace
-    return rk4_inplace
+        if x[ip] < lo:
+            x[ip] = lo
+            x[iv] = 0.0
+            contact = -1
+        elif x[ip] > hi:
+            x[ip] = hi
+            x[iv] = 0.0
+            contact = 1
+    return contact
 
 
 def adaptive_sample(plant, x, u, dv, Ts, ip, iv, lo, hi, *, rtol=1e-11, atol=1e-14):
@@ -146,17 +110,17 @@ def adaptive_sample(plant, x, u, dv, Ts, ip, iv, lo, hi, *, rtol=1e-11, atol=1e-
                 t0 = float(sol.t[-1])
                 continue
             break
-        # in contact: integrate the other states with position and velocity frozen
-        def frozen(_t, s, c=contact):
+        acc = fun(t0, state)[iv]
+        if (contact < 0 and acc > 0) or (contact > 0 and acc < 0):
+            contact = 0
+            continue
+
+        def frozen(_t, s):  # in contact: position and velocity held
             d = fun(_t, s)
             d[ip] = 0.0
             d[iv] = 0.0
             return d
 
-        acc = fun(t0, state)[iv]
-        if (contact < 0 and acc > 0) or (contact > 0 and acc < 0):
-            contact = 0
-            continue
         sol = solve_ivp(frozen, (t0, Ts), state, method="DOP853", rtol=rtol, atol=atol)
         state = sol.y[:, -1].copy()
         break

@@ -1,0 +1,68 @@
+"""Batches: each run equals the serial run with the same child generator and parameters."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from maglab.errors import ParameterError
+from maglab.plants import get_plant
+from maglab.sim import ClosedLoop, default_sensors, reference_by_name, simulate
+from maglab.sim.batch import simulate_batch
+from simhelpers import LinearStateFeedback, SteadyKalman
+
+
+@pytest.fixture(scope="module")
+def setup():
+    plant = get_plant("inteco-rig")
+    loop = ClosedLoop(controller=LinearStateFeedback(plant, 0.010, ki=-1000.0),
+                      estimator=SteadyKalman(plant, 0.010), sensors=default_sensors(plant))
+    return plant, loop
+
+
+def test_parameter_samples_equal_serial_runs(setup):
+    plant, loop = setup
+    masses = np.random.default_rng(0).normal(0.06054, 0.002, 4)
+    params = [dataclasses.replace(plant.params, m=m) for m in masses]
+    ref = reference_by_name("sine-slow")
+    batch = simulate_batch(plant, loop, ref, duration=1.0, params=params,
+                           rng=np.random.default_rng(1))
+    children = np.random.default_rng(1).spawn(4)
+    for i in (0, 3):
+        serial = simulate(dataclasses.replace(plant, params=params[i]), loop, ref, duration=1.0,
+                          rng=children[i])
+        np.testing.assert_allclose(batch.positions[i], serial.position, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(batch.inputs[i], serial.inputs, rtol=0, atol=1e-15)
+    assert batch.status == ("ok",) * 4
+    assert batch.trajectory_seconds == pytest.approx(4.0)
+    assert batch.metrics(1)["rms_error"] < 1e-3
+
+
+def test_initial_condition_batch_reports_each_status(setup):
+    plant, loop = setup
+    x0 = np.array([[0.010, 0.0, 0.951], [0.0265, 0.0, 0.951], [0.0101, 0.0, 0.951]])
+    batch = simulate_batch(plant, loop, reference_by_name("step"), duration=1.0, x0=x0,
+                           rng=np.random.default_rng(2))
+    assert batch.status[0] == "ok" and batch.status[2] == "ok"
+    assert batch.status[1] == "levitation-lost"
+    assert batch.lengths[1] < batch.lengths[0]
+    assert batch.success_fraction() == pytest.approx(2 / 3)
+
+
+def test_batch_needs_linear_forms_and_inputs(setup):
+    plant, loop = setup
+    with pytest.raises(ParameterError, match="x0"):
+        simulate_batch(plant, loop, reference_by_name("step"))
+
+    class Opaque:
+        needs, Ts, n_inputs = "state", 1e-3, 1
+
+        def reset(self):
+            pass
+
+        def step(self, x, r):
+            return np.array([0.4])
+
+    with pytest.raises(ParameterError, match="linear_form"):
+        simulate_batch(plant, ClosedLoop(controller=Opaque()), reference_by_name("step"),
+                       x0=np.zeros((2, 3)))
