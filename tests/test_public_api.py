@@ -5,7 +5,7 @@ import importlib
 import pytest
 
 PACKAGES = ["maglab", "maglab.errors", "maglab.units", "maglab.plants", "maglab.linear",
-            "maglab.experiments", "maglab.cli"]
+            "maglab.experiments", "maglab.cli", "maglab.sim"]
 
 
 @pytest.mark.parametrize("name", PACKAGES)

@@ -222,3 +222,19 @@ def test_trajectory_files(tmp_path, inteco, lqr):
     np.testing.assert_allclose(data["z"].ravel(), tr.position)
     csv = np.loadtxt(tmp_path / "run.csv", delimiter=",", skiprows=1)
     assert csv.shape[0] == tr.time.size
+
+
+def test_stabilization_zone_bisection_brackets_the_survival_limit():
+    from maglab.sim import stabilization_zone
+
+    plant = get_plant("inteco-rig")
+    ctrl = StateFeedback(plant, 0.010)
+    zone = stabilization_zone(plant, ClosedLoop(controller=ctrl), position=0.010, duration=0.6,
+                              resolution=2e-4)
+    assert 0 < zone.up <= 0.010 and 0 < zone.down <= plant.position_bounds[1] - 0.010
+    # just beyond the downward limit the ball is lost (unless the limit is the travel itself)
+    if zone.down < plant.position_bounds[1] - 0.010 - 1e-9:
+        x0 = equilibrium(plant, z=0.010).x.copy()
+        x0[0] = 0.010 + zone.down + 4e-4
+        tr = simulate(plant, ClosedLoop(controller=ctrl), Constant(0.010, duration=0.6), x0=x0)
+        assert tr.status != "ok" or abs(tr.position[-1] - 0.010) > 1e-4

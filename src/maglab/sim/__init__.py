@@ -18,6 +18,7 @@ from maglab.sim.references import (
 )
 from maglab.sim.sensors import ADC_12BIT_10V, OutputSensor, SensorModel, default_sensors
 from maglab.sim.trajectory import STATUSES, Event, Trajectory
+from maglab.sim.zone import StabilizationZone, stabilization_zone
 
 __all__ = [
     "ADC_12BIT_10V",
@@ -34,6 +35,7 @@ __all__ = [
     "Sampled",
     "SensorModel",
     "Sine",
+    "StabilizationZone",
     "Square",
     "Staircase",
     "Step",
@@ -45,5 +47,6 @@ __all__ = [
     "reference_by_name",
     "simulate",
     "simulate_batch",
+    "stabilization_zone",
     "tracking_metrics",
 ]
