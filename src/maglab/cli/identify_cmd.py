@@ -1,0 +1,371 @@
+"""``maglab identify``: the identification procedures on measured data, and preset files.
+
+``maglab identify all DIR --out my-rig.toml`` runs every procedure on an Inteco data directory
+(``shared/data/inteco-mls/identification``) and writes a preset file that the other commands
+accept with ``--plant-file``. One sub-command per procedure prints its values with standard
+errors and confidence intervals (``--json`` for machine-readable output, ``--plot`` for a PNG).
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+from typing import Annotated
+
+import numpy as np
+import typer
+from rich.console import Console
+from rich.markup import escape
+from rich.table import Table
+
+from maglab.cli.common import dump_json
+from maglab.errors import ParameterError
+
+__all__ = ["register"]
+
+_JSON = typer.Option("--json", help="One JSON object on stdout.")
+
+
+def _mass(text: str | None) -> float | None:
+    """``60.54g`` or ``0.06054`` (kg)."""
+    if text is None:
+        return None
+    m = re.fullmatch(r"\s*([0-9.eE+-]+)\s*(kg|g)?\s*", text)
+    if m is None:
+        raise ParameterError(f"--mass: cannot read {text!r}; write e.g. 60.54g or 0.06054")
+    value = float(m.group(1)) * (1e-3 if m.group(2) == "g" else 1.0)
+    if not value > 0:
+        raise ParameterError(f"--mass must be > 0, got {text!r}")
+    return value
+
+
+def _fit_table(console: Console, title: str, fit, *, scale: dict | None = None) -> None:
+    t = Table(title=escape(f"{title} (R^2 = {fit.r2:.5g}, n = {fit.n_obs})"),
+              title_justify="left")
+    for c in ("parameter", "value", "std. error", f"{fit.level:.0%} interval"):
+        t.add_column(c, justify="left" if c == "parameter" else "right")
+    for n in fit.names:
+        lo, hi = fit.interval(n)
+        t.add_row(n, f"{fit[n]:.6g}", f"{fit.error(n):.3g}", f"[{lo:.6g}, {hi:.6g}]")
+    for n, v in fit.fixed.items():
+        t.add_row(n, f"{v:.6g}", "fixed", "")
+    console.print(t)
+
+
+def _base(mass: float | None):
+    from dataclasses import replace
+
+    from maglab.ident import RIG_BASE
+
+    return RIG_BASE if mass is None else replace(RIG_BASE, m=mass)
+
+
+def register(app: typer.Typer, console: Console) -> None:
+    ident = typer.Typer(name="identify", no_args_is_help=True,
+                        help="Identify a rig from measured data (seed procedures 1-7).")
+    app.add_typer(ident, name="identify")
+
+    @ident.command("all")
+    def all_command(
+        directory: Annotated[Path, typer.Argument(help="The identification/ data directory.")],
+        out: Annotated[Path, typer.Option("--out", help="Preset file to write.")] = Path(
+            "my-rig.toml"),
+        closed_loop: Annotated[Path | None, typer.Option(
+            "--closed-loop", help="Closed-loop logs (default: ../closed-loop).")] = None,
+        plots: Annotated[Path | None, typer.Option(help="Folder for the PNG plots.")] = None,
+        name: Annotated[str | None, typer.Option(help="Preset name (default: file stem).")] = None,
+        mass: Annotated[str | None, typer.Option(help="Ball mass, e.g. 60.54g.")] = None,
+        pwm_file: Annotated[Path | None, typer.Option(
+            "--pwm-file", help="CSV with columns U, V (default: the authors' points).")] = None,
+        model: Annotated[str, typer.Option(help="Preset model: reduced or full.")] = "reduced",
+        as_json: Annotated[bool, _JSON] = False,
+    ) -> None:
+        """Run procedures 1-6 on DIRECTORY and write the identified preset file."""
+        from maglab.ident import identify_inteco
+
+        report = identify_inteco(directory, closed_loop=closed_loop, base=_base(_mass(mass)),
+                                 pwm_file=pwm_file, plots=plots)
+        path = report.write_preset(out, name=name, model=model)
+        result = {**report.as_dict(), "preset_file": str(path)}
+        if as_json:
+            print(dump_json(result))
+            return
+        t = Table(title=escape(f"identified parameters -> {path}"), title_justify="left")
+        for c in ("parameter", "value", "std. error", "95% interval"):
+            t.add_column(c, justify="left" if c == "parameter" else "right")
+        for k, v in result["parameters"].items():
+            se = report.stderr.get(k)
+            ci = report.interval.get(k)
+            t.add_row(k, f"{v:.6g}", "" if se is None else f"{se:.3g}",
+                      "" if ci is None else f"[{ci[0]:.6g}, {ci[1]:.6g}]")
+        console.print(t)
+        q = Table(title="fit quality", title_justify="left")
+        q.add_column("procedure")
+        q.add_column("R^2", justify="right")
+        q.add_column("n", justify="right")
+        for k, v in result["fit_quality"].items():
+            q.add_row(k, f"{v['r2']:.5f}", str(v["n"]))
+        console.print(q)
+        if report.force_law is not None:
+            fl = report.force_law
+            console.print(f"force-law factor of eq. (37): kappa = {fl.kappa:.3g} "
+                          f"[{fl.kappa_ci[0]:.3g}, {fl.kappa_ci[1]:.3g}], closer to "
+                          f"{fl.verdict:g}")
+        for f in report.plots:
+            console.print(f"wrote {f}")
+
+    @ident.command("sensor")
+    def sensor_command(
+        file: Annotated[Path, typer.Argument(help="SensorData .mat or CSV (distance, voltage).")],
+        degree: Annotated[int, typer.Option(help="Degree of V(z).")] = 5,
+        inverse_degree: Annotated[int, typer.Option(help="Degree of z(V).")] = 7,
+        compare: Annotated[Path | None, typer.Option(help="Another calibration to compare.")] =
+        None,
+        plot: Annotated[Path | None, typer.Option(help="PNG file of the fit.")] = None,
+        as_json: Annotated[bool, _JSON] = False,
+    ) -> None:
+        """Procedure 1: sensor characteristic V(z) and its inverse (seed 000 4.2, 001 4.2.1)."""
+        from maglab.ident import calibration_offset, fit_sensor, load_sensor_calibration
+
+        cal = load_sensor_calibration(file)
+        fit = fit_sensor(cal, degree=degree, inverse_degree=inverse_degree)
+        result = fit.as_dict()
+        other = load_sensor_calibration(compare) if compare is not None else None
+        if other is not None:
+            off = calibration_offset(fit, other)
+            result["compare"] = {"file": str(compare), "offset_mean_m": float(np.mean(off)),
+                                 "offset_max_m": float(np.max(np.abs(off)))}
+        if plot is not None:
+            from maglab.ident.plots import plot_sensor
+
+            result["plot"] = str(plot_sensor(fit, plot, other=other))
+        if as_json:
+            print(dump_json(result))
+            return
+        _fit_table(console, "sensor V(z), z in mm", fit.forward)
+        _fit_table(console, "inverse z(V) [mm]", fit.inverse)
+        console.print(f"fitted range {fit.z_range[0] * 1e3:.3g}-{fit.z_range[1] * 1e3:.3g} mm, "
+                      f"{fit.excluded} saturated points left out; inverse max error "
+                      f"{fit.inverse_error * 1e3:.3g} mm")
+        if "compare" in result:
+            console.print(f"other calibration: mean offset "
+                          f"{result['compare']['offset_mean_m'] * 1e3:.3g} mm")
+
+    @ident.command("noise")
+    def noise_command(
+        file: Annotated[Path, typer.Argument(help="Rest record (measurements .mat or CSV).")],
+        signals: Annotated[str, typer.Option(help="Comma-separated signals.")] = "z,I1",
+        windows: Annotated[int, typer.Option(help="Number of windows (Table 2: 10).")] = 10,
+        plot: Annotated[Path | None, typer.Option(help="PNG file.")] = None,
+        as_json: Annotated[bool, _JSON] = False,
+    ) -> None:
+        """Procedure 2: sensor noise statistics (seed 001 4.2.2, Table 2)."""
+        from maglab.ident import load_experiment, noise_statistics
+
+        res = noise_statistics(load_experiment(file),
+                               [s.strip() for s in signals.split(",") if s.strip()],
+                               windows=windows)
+        result = res.as_dict()
+        if plot is not None:
+            from maglab.ident.plots import plot_noise
+
+            result["plot"] = str(plot_noise(res, plot))
+        if as_json:
+            print(dump_json(result))
+            return
+        t = Table(title=escape(f"sensor noise ({file})"), title_justify="left")
+        for c in ("signal", "std (Table 2)", "variance (Table 2)", "record variance",
+                  "95% interval of std", "normal R^2", "valid"):
+            t.add_column(c, justify="right")
+        for s in res.stats.values():
+            t.add_row(escape(f"{s.signal} [{s.unit}]"), f"{s.std:.6g}", f"{s.variance:.6g}",
+                      f"{s.record_variance:.6g}", f"[{s.std_ci[0]:.4g}, {s.std_ci[1]:.4g}]",
+                      f"{s.r2:.4f}", str(s.valid))
+        console.print(t)
+
+    @ident.command("pwm")
+    def pwm_command(
+        file: Annotated[Path | None, typer.Option(
+            "--file", help="CSV with columns U, V (default: the authors' points).")] = None,
+        plot: Annotated[Path | None, typer.Option(help="PNG file.")] = None,
+        as_json: Annotated[bool, _JSON] = False,
+    ) -> None:
+        """Procedure 3: PWM duty cycle to voltage with dead zone (seed 001 4.3, Table 3)."""
+        from maglab.ident import INTECO_PWM_POINTS, fit_pwm_map
+        from maglab.ident.pipeline import _pwm_from_csv
+
+        fit = (_pwm_from_csv(file, 0.95) if file is not None else
+               fit_pwm_map(*INTECO_PWM_POINTS, source="authors' points (data README)"))
+        result = fit.as_dict()
+        if plot is not None:
+            from maglab.ident.plots import plot_pwm
+
+            result["plot"] = str(plot_pwm(fit, plot))
+        if as_json:
+            print(dump_json(result))
+            return
+        _fit_table(console, "V = k U + c (eq. 13)", fit.line)
+        console.print(f"V_min = {fit.V_min:.4g} V, U_min = {fit.U_min * 100:.5g} % "
+                      f"[{fit.U_min_ci[0] * 100:.4g}, {fit.U_min_ci[1] * 100:.4g}] "
+                      f"({fit.n_dead} dead-zone point(s))")
+
+    @ident.command("inductance")
+    def inductance_command(
+        directory: Annotated[Path, typer.Argument(help="Folder of current-step records.")],
+        steady: Annotated[str, typer.Option(help="voltage (eq. 32) or fitted.")] = "voltage",
+        fix_az: Annotated[float | None, typer.Option("--fix-az", help="Hold az [1/m].")] = None,
+        fix_Lz: Annotated[float | None, typer.Option("--fix-Lz", help="Hold Lz [H].")] = None,
+        transient: Annotated[bool, typer.Option(
+            help="Also fit eq. (7) to the transients directly (slow).")] = False,
+        plot: Annotated[Path | None, typer.Option(help="PNG file.")] = None,
+        as_json: Annotated[bool, _JSON] = False,
+    ) -> None:
+        """Procedure 4: L per current step (eq. 32), then L(z, I) of eq. (7) (Table 4)."""
+        from maglab.ident import (
+            fit_current_steps,
+            fit_inductance_model,
+            fit_inductance_transients,
+            load_directory,
+        )
+
+        recs = load_directory(directory)
+        steps = fit_current_steps(recs, steady=steady)
+        fixed = {k: v for k, v in (("az", fix_az), ("Lz", fix_Lz)) if v is not None}
+        fit = fit_inductance_model(steps, fixed=fixed or None)
+        result = {"steps": [s.as_dict() for s in steps], "model": fit.as_dict()}
+        tr = None
+        if transient:
+            tr = fit_inductance_transients(recs, fixed=fixed or None)
+            result["transient"] = tr.as_dict()
+        if plot is not None:
+            from maglab.ident.plots import plot_inductance
+
+            result["plot"] = str(plot_inductance(fit, plot))
+        if as_json:
+            print(dump_json(result))
+            return
+        _fit_table(console, f"L(z, I), eq. (7), from {len(steps)} steps", fit.fit)
+        if tr is not None:
+            _fit_table(console, "L(z, I) from the transients", tr.fit)
+
+    @ident.command("current-loop")
+    def current_loop_command(
+        file: Annotated[Path, typer.Argument(help="Record with U1 and I1 (measurements).")],
+        plot: Annotated[Path | None, typer.Option(help="PNG file.")] = None,
+        as_json: Annotated[bool, _JSON] = False,
+    ) -> None:
+        """Procedure 4b: first-order current loop T I' = -I + K V (seed 000 4.3, eqs 4.5-4.8)
+        with V = V(U1) of eq. (13); K = 1/R, T = L/R."""
+        from maglab.ident import RIG_BASE, fit_first_order, load_experiment
+
+        rec = load_experiment(file)
+        rec.require("U1", "I1")
+        fit = fit_first_order(rec.time, RIG_BASE.voltage(rec["U1"]), rec["I1"], fix_u0=0.0,
+                              source=rec.source)
+        result = {**fit.as_dict(), "R_eff": 1.0 / fit.K, "L_eff": fit.T / fit.K}
+        if plot is not None:
+            from maglab.ident.plots import plot_first_order
+
+            result["plot"] = str(plot_first_order(fit, plot))
+        if as_json:
+            print(dump_json(result))
+            return
+        _fit_table(console, "first-order current loop", fit.fit)
+        console.print(f"R = 1/K = {1 / fit.K:.4g} ohm, L = T R = {fit.T / fit.K * 1e3:.4g} mH")
+
+    @ident.command("force")
+    def force_command(
+        directory: Annotated[Path, typer.Argument(help="Folder of current-ramp records.")],
+        factor: Annotated[float, typer.Option(help="dL/dz = -factor m g / I^2 (eq. 37).")] = 2.0,
+        method: Annotated[str, typer.Option(help="Onset: model, threshold or authors.")] =
+        "model",
+        mass: Annotated[str | None, typer.Option(help="Ball mass, e.g. 60.54g.")] = None,
+        closed_loop: Annotated[Path | None, typer.Option(
+            "--closed-loop", help="Closed-loop logs: check the factor against them.")] = None,
+        plot: Annotated[Path | None, typer.Option(help="PNG file.")] = None,
+        as_json: Annotated[bool, _JSON] = False,
+    ) -> None:
+        """Procedure 5: Lz, az from the levitation onset (seed 001 4.5, eq. 37)."""
+        from maglab.ident import (
+            check_force_law,
+            extract_operating_points,
+            fit_force,
+            load_directory,
+            load_logouts,
+        )
+
+        base = _base(_mass(mass))
+        fit = fit_force(load_directory(directory), m=base.m, g=base.g, factor=factor,
+                        method=method)
+        result = fit.as_dict()
+        law = None
+        if closed_loop is not None:
+            files = sorted(p for p in Path(closed_loop).rglob("*.mat") if p.is_file())
+            pts = extract_operating_points([load_logouts(f) for f in files])
+            law = check_force_law(fit, [p.z for p in pts], [p.I1 for p in pts])
+            result["force_law"] = law.as_dict()
+        if plot is not None:
+            from maglab.ident.plots import plot_force
+
+            result["plot"] = str(plot_force(fit, plot))
+        if as_json:
+            print(dump_json(result))
+            return
+        _fit_table(console, f"dL/dz = -az Lz exp(-az z) (factor {factor:g}, onset {method})",
+                   fit.fit)
+        ex = [o.source for o in fit.onsets if o not in fit.used]
+        if ex:
+            console.print(f"excluded (sensor saturated): {', '.join(Path(e).name for e in ex)}")
+        if law is not None:
+            console.print(f"force-law factor: kappa = {law.kappa:.3g} "
+                          f"[{law.kappa_ci[0]:.3g}, {law.kappa_ci[1]:.3g}]; closer to "
+                          f"{law.verdict:g} (rms error {law.rms_error})")
+
+    @ident.command("levitation")
+    def levitation_command(
+        directory: Annotated[Path, typer.Argument(help="Folder of closed-loop logs (searched "
+                                                       "recursively).")],
+        mass: Annotated[str | None, typer.Option(help="Ball mass, e.g. 60.54g.")] = None,
+        plot: Annotated[Path | None, typer.Option(help="PNG file.")] = None,
+        as_json: Annotated[bool, _JSON] = False,
+    ) -> None:
+        """Procedure 6: Lz, az from levitated operating points (seed 001 4.6, Table 5)."""
+        from maglab.ident import extract_operating_points, fit_levitation, load_logouts
+
+        files = sorted(p for p in Path(directory).rglob("*.mat") if p.is_file())
+        if not files:
+            raise ParameterError(f"{directory}: no closed-loop .mat logs found")
+        pts = extract_operating_points([load_logouts(f) for f in files])
+        fit = fit_levitation(pts, params=_base(_mass(mass)))
+        result = {**fit.as_dict(), "points": [p.as_dict() for p in pts]}
+        if plot is not None:
+            from maglab.ident.plots import plot_levitation
+
+            result["plot"] = str(plot_levitation(fit, plot))
+        if as_json:
+            print(dump_json(result))
+            return
+        _fit_table(console, f"eq. (38) on {len(pts)} operating points", fit.fit)
+
+    @ident.command("agh")
+    def agh_command(
+        seed: Annotated[int, typer.Option(help="Seed of the synthetic measurements.")] = 0,
+        plots: Annotated[Path | None, typer.Option(help="Folder for the PNG plots.")] = None,
+        as_json: Annotated[bool, _JSON] = False,
+    ) -> None:
+        """Procedure 7: the AGH thesis's procedures (eqs 4.4, 4.5-4.8, 4.13, 4.15) on
+        synthetic measurements of the agh preset."""
+        from maglab.ident import identify_agh
+
+        rep = identify_agh(rng=np.random.default_rng(seed), plots=plots)
+        result = rep.as_dict()
+        if as_json:
+            print(dump_json(result))
+            return
+        console.print(f"true (thesis form): {rep.thesis_truth}")
+        _fit_table(console, "AC inductance, eq. (4.13) -> L(x) of eq. (4.10)", rep.ac.fit)
+        _fit_table(console, "steady current line, eq. (4.15)", rep.line.fit)
+        _fit_table(console, "current gain, eq. (4.4)", rep.gain.fit)
+        _fit_table(console, "current loop, eqs (4.5)-(4.8)", rep.loop.fit)
+        for f in rep.plots:
+            console.print(f"wrote {f}")
