@@ -65,7 +65,8 @@ def test_analyze_tables_and_plots(capsys, tmp_path):
         (("analyze", "inteco", "--Ts", "-1ms"), "--Ts must be a positive period"),
         (("analyze", "inteco", "--method", "foh", "--Ts", "1ms"), "--method must be one of"),
         (("analyze", "inteco", "--bogus"), "No such option"),
-        (("analyze",), "Missing argument"),
+        (("analyze",), "give a plant preset"),
+        (("analyze", "--plant-file", "/nonexistent.toml"), "nonexistent"),
         (("analyze", "agh", "--coils", "double"), "takes no --model/--coils"),
     ],
 )
@@ -87,3 +88,14 @@ def test_console_script_exit_code(command):
     proc = subprocess.run([*argv, "analyze", "nosuch"], capture_output=True, text=True)
     assert proc.returncode == 2
     assert proc.stderr.strip().startswith("maglab: error: unknown plant preset")
+
+
+def test_analyze_plant_file_roundtrip(capsys, tmp_path):
+    from maglab.plants import get_plant
+    from maglab.plants.preset_file import write_preset_file
+
+    path = tmp_path / "rig.toml"
+    write_preset_file(path, get_plant("inteco-rig").params, name="my-rig")
+    code, out, _ = run(capsys, "analyze", "--plant-file", str(path), "--at", "10mm", "--json")
+    assert code == 0
+    assert json.loads(out)["A"][1][2] == pytest.approx(-20.63, rel=1e-3)

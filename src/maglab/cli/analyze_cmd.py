@@ -29,7 +29,8 @@ __all__ = ["register", "run_analyze"]
 def register(app: typer.Typer, console: Console) -> None:
     @app.command("analyze")
     def analyze_command(
-        preset: Annotated[str, typer.Argument(help="Plant preset (see `maglab plants`).")],
+        preset: Annotated[str | None, typer.Argument(
+            help="Plant preset (see `maglab plants`); omit with --plant-file.")] = None,
         at: Annotated[str, typer.Option("--at", help="Operating position, e.g. 10mm.")] = "10mm",
         Ts: Annotated[str | None, typer.Option("--Ts", help="Sampling period, e.g. 1ms.")] = None,
         method: Annotated[str, typer.Option(help="Discretization: zoh, tustin, euler.")] = "zoh",
@@ -38,17 +39,19 @@ def register(app: typer.Typer, console: Console) -> None:
         model: Annotated[str | None, typer.Option(help="inteco: reduced or full.")] = None,
         coils: Annotated[str | None, typer.Option(help="inteco: single or double.")] = None,
         I2: Annotated[str | None, typer.Option("--I2", help="inteco double: I2.")] = None,
+        plant_file: Annotated[str | None, typer.Option(
+            "--plant-file", help="A preset file (maglab identify --out).")] = None,
     ) -> None:
         """Operating point, linearization, poles, controllability, observability and the
         levitation region of PRESET at --at."""
         run_analyze(preset, at=at, Ts=Ts, method=method, as_json=as_json, out=out, model=model,
-                    coils=coils, I2=I2, console=console)
+                    coils=coils, I2=I2, console=console, plant_file=plant_file)
 
 
-def run_analyze(preset: str, *, at: str, Ts: str | None, method: str, as_json: bool,
+def run_analyze(preset: str | None, *, at: str, Ts: str | None, method: str, as_json: bool,
                 out: str | None, model: str | None, coils: str | None, I2: str | None,
-                console: Console) -> None:
-    plant = load_plant(preset, model=model, coils=coils)
+                console: Console, plant_file: str | None = None) -> None:
+    plant = load_plant(preset, model=model, coils=coils, plant_file=plant_file)
     position = length(at, name="--at")
     targets = {"position": position}
     if I2 is not None:

@@ -14,9 +14,17 @@ from maglab.units import parse_quantity
 __all__ = ["load_plant", "length", "period", "dump_json", "matrix_rows", "complex_pairs"]
 
 
-def load_plant(preset: str, *, model: str | None = None, coils: str | None = None):
-    """Build a preset, passing the Inteco options only when they were given."""
+def load_plant(preset: str | None, *, model: str | None = None, coils: str | None = None,
+               plant_file: str | None = None):
+    """Build a preset, or the plant of a preset file (``--plant-file``, written by
+    ``maglab identify``), passing the Inteco options only when they were given."""
     options = {k: v for k, v in (("model", model), ("coils", coils)) if v is not None}
+    if plant_file is not None:
+        from maglab.plants.preset_file import load_plant_file
+
+        return load_plant_file(plant_file, **options)
+    if preset is None:
+        raise ParameterError("give a plant preset (see `maglab plants`) or --plant-file")
     try:
         return get_plant(preset, **options)
     except TypeError:

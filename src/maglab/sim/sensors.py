@@ -109,16 +109,16 @@ def default_sensors(plant, *, noise: bool = True) -> SensorModel:
       shunt with 15 mV of noise and the same converter.
     * Others: ideal.
     """
-    name = getattr(plant, "name", "")
+    kind = type(plant).__name__
     outputs = [s.name for s in plant.outputs]
     sensors = []
     for out in outputs:
-        if name.startswith("inteco"):
+        if kind == "IntecoPlant":
             if out == "z":
                 sensors.append(OutputSensor(2.684386e-5 if noise else 0.0, low=0.0, high=0.020))
             else:
                 sensors.append(OutputSensor(6.482599e-3 if noise else 0.0))
-        elif name == "agh":
+        elif kind == "AghPlant":
             if out == "x1":
                 sensors.append(OutputSensor(ADC_12BIT_10V if noise else 0.0, quantum=ADC_12BIT_10V,
                                             characteristic=plant.sensor))
