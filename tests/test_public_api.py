@@ -5,7 +5,8 @@ import importlib
 import pytest
 
 PACKAGES = ["maglab", "maglab.errors", "maglab.units", "maglab.plants", "maglab.linear",
-            "maglab.experiments", "maglab.cli", "maglab.sim"]
+            "maglab.experiments", "maglab.cli", "maglab.sim",
+            "maglab.ident", "maglab.plants.platen"]
 
 
 @pytest.mark.parametrize("name", PACKAGES)

@@ -16,8 +16,9 @@ LINEARIZATION_METHODS = ("analytic", "numerical")
 def numerical_jacobians(fun, x, u, *, rel_step: float = 1e-6):
     """Central-difference Jacobians ``(dfun/dx, dfun/du)`` of ``fun(x, u)`` at 1-D ``x``, ``u``.
 
-    The step of each variable is ``rel_step * max(|v|, 1e-3)``; the truncation error is
-    O(step^2), so about 1e-10 relative for smooth functions.
+    The step of each variable is ``rel_step * max(|v|, 1)``: relative for large values, absolute
+    near zero (a tiny step at ``v = 0`` would drown in rounding); the truncation error is
+    O(step^2).
     """
     x = np.asarray(x, dtype=float)
     u = np.asarray(u, dtype=float)
@@ -26,7 +27,7 @@ def numerical_jacobians(fun, x, u, *, rel_step: float = 1e-6):
         base = (x, u)[var_index]
         cols = []
         for j in range(base.size):
-            h = rel_step * max(abs(base[j]), 1e-3)
+            h = rel_step * max(abs(base[j]), 1.0)
             plus, minus = base.copy(), base.copy()
             plus[j] += h
             minus[j] -= h

@@ -119,3 +119,21 @@ register_preset(
         _inteco("inteco-rig", INTECO_RIG),
     )
 )
+
+
+def _platen(*, slot_effect: bool = True):
+    # imported in the factory so that this block, appended last, needs no module-level import
+    # (the magnets' field table is built on first use either way)
+    from maglab.plants.platen import PlatenParams, PlatenPlant
+
+    return PlatenPlant(PlatenParams(slot_effect=bool(slot_effect)))
+
+
+register_preset(
+    PresetInfo(
+        "platen",
+        "3-DOF platen on three PM linear motors, Table 1; W k_w1, M, t1, b0 calibrated",
+        "002 Becerril-Arreola, Maggiore",
+        _platen,
+    )
+)
