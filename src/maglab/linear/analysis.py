@@ -10,7 +10,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
-import scipy.signal
 
 from maglab.errors import ParameterError
 from maglab.linear.model import LinearModel
@@ -155,7 +154,9 @@ def transfer_function(model: LinearModel) -> tuple[np.ndarray, np.ndarray]:
             f"transfer_function: the model is not SISO ({model.n_inputs} inputs, "
             f"{model.n_outputs} outputs); select one output with model.with_outputs(...)"
         )
-    num, den = scipy.signal.ss2tf(model.A, model.B, model.C, model.D)
+    from scipy.signal import ss2tf  # here: importing scipy.signal costs ~0.5 s
+
+    num, den = ss2tf(model.A, model.B, model.C, model.D)
     num = np.atleast_1d(np.squeeze(num))
     scale = max(np.abs(num).max(), 1e-300)
     first = np.flatnonzero(np.abs(num) > 1e-9 * scale)

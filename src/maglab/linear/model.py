@@ -10,7 +10,6 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 import scipy.linalg
-import scipy.signal
 
 from maglab.errors import ParameterError
 from maglab.linear.operating_point import OperatingPoint
@@ -164,7 +163,9 @@ class LinearModel:
             E = scipy.linalg.expm(M * Ts)
             Ad, Bd, Cd, Dd = E[:n, :n], E[:n, n:], self.C, self.D
         elif method == "tustin":
-            Ad, Bd, Cd, Dd, _ = scipy.signal.cont2discrete(
+            from scipy.signal import cont2discrete  # here: importing it costs ~0.5 s
+
+            Ad, Bd, Cd, Dd, _ = cont2discrete(
                 (self.A, self.B, self.C, self.D), Ts, method="bilinear"
             )
         elif method == "euler":
