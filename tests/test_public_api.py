@@ -6,7 +6,7 @@ import pytest
 
 PACKAGES = ["maglab", "maglab.errors", "maglab.units", "maglab.plants", "maglab.linear",
             "maglab.experiments", "maglab.cli", "maglab.sim",
-            "maglab.ident", "maglab.plants.platen"]
+            "maglab.ident", "maglab.plants.platen", "maglab.estimation"]
 
 
 @pytest.mark.parametrize("name", PACKAGES)
