@@ -67,3 +67,24 @@ def test_compiled_engine_refuses_what_it_cannot_run():
     with pytest.raises(ParameterError, match="compiled engine"):
         simulate(agh, loop, reference_by_name("square"), rng=np.random.default_rng(0),
                  engine="compiled")
+
+
+@pytest.mark.parametrize("outputs", [("z", "I1"), ("z",)])
+def test_maglab_estimators_run_compiled_and_route_outputs_by_name(plant, outputs):
+    from maglab.estimation import kalman, luenberger
+    from maglab.linear import equilibrium, linearize
+
+    model = linearize(plant, equilibrium(plant, z=0.010), outputs=outputs)
+    if outputs == ("z", "I1"):
+        est = kalman(model, Qn=np.diag([10.0, 10.0]), Rn=np.diag([7.254756e-10, 4.207942e-05]),
+                     G=np.array([[0, 0], [1, 0], [0, 1.0]]), Ts=1e-3)
+    else:
+        est = luenberger(model, poles=[-300, -250, -200], Ts=1e-3)
+    loop = ClosedLoop(controller=LinearStateFeedback(plant, 0.010, ki=-1000.0), estimator=est,
+                      sensors=default_sensors(plant))
+    ref = reference_by_name("stairs")
+    a = simulate(plant, loop, ref, duration=3.0, rng=np.random.default_rng(3), engine="python")
+    b = simulate(plant, loop, ref, duration=3.0, rng=np.random.default_rng(3))
+    assert b.info["engine"] == "compiled-loop"
+    np.testing.assert_allclose(b.states, a.states, rtol=1e-9, atol=1e-12)
+    assert a.status == "ok" and a.metrics()["rms_error"] < 1e-3

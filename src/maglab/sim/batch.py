@@ -80,7 +80,8 @@ class BatchResult:
 
 @njit(parallel=True, cache=True)
 def _run_batch(kind, thetas, x0s, out_idx, noises, s_quant, s_low, s_high, meas_delay, has_est,
-               xh0s, Ae, Be, Le, ce, needs_state, Ac, Bc, Cc, Dc, w0, u0c, xc0, cu_min, cu_max,
+               xh0s, Ae, Be, Le, ce, meas_src, meas_idx, Ac, Bc, Cc, Dc, w0, u0c, xc0, cu_min,
+               cu_max,
                a_min, a_max, a_quant, ctrl_delay, u_inits, ref, dv, du, Ts, substeps, ip, iv,
                lo, hi, stop_on_loss, loss_steps, T, X, Y, XH, U, R, lengths, status, contacts):
     N = x0s.shape[0]
@@ -89,7 +90,7 @@ def _run_batch(kind, thetas, x0s, out_idx, noises, s_quant, s_low, s_high, meas_
         ev_code = np.zeros(64, dtype=np.int64)
         k_end, st, contact, n_ev = run_loop(
             kind, thetas[i], x0s[i], out_idx, noises[i], s_quant, s_low, s_high, meas_delay,
-            has_est, xh0s[i], Ae, Be, Le, ce, needs_state, Ac, Bc, Cc, Dc, w0, u0c, xc0,
+            has_est, xh0s[i], Ae, Be, Le, ce, meas_src, meas_idx, Ac, Bc, Cc, Dc, w0, u0c, xc0,
             cu_min, cu_max, a_min, a_max, a_quant, ctrl_delay, u_inits[i], ref, dv, du, Ts,
             substeps, ip, iv, lo, hi, stop_on_loss, loss_steps, T[i], X[i], Y[i], XH[i],
             U[i], R[i], ev_t, ev_code)
@@ -119,7 +120,7 @@ def simulate_batch(plant, loop: ClosedLoop, reference, *, duration: float | None
             "simulate_batch needs a built-in plant, linear_form() on the controller and the "
             "estimator, and sensors without a nonlinear characteristic; run simulate() per case"
         )
-    idx, cf, ef = ready
+    idx, cf, ef, meas_src, meas_idx = ready
     if x0 is None and params is None:
         raise ParameterError("simulate_batch: give x0 (N, n) and/or params (N parameter sets)")
     plants = [plant] if params is None else [dataclasses.replace(plant, params=p)
@@ -192,7 +193,7 @@ def simulate_batch(plant, loop: ClosedLoop, reference, *, duration: float | None
     _run_batch(
         plant_kind(plant), thetas, x0s, idx, noises, s_quant, s_low, s_high,
         int(loop.measurement_delay), has_est, xh0s, Ae, Be, Le, ce,
-        loop.controller.needs == "state", cf.Ac, cf.Bc, cf.Cc, cf.Dc, cf.w0, cf.u0, cf.xc0,
+        meas_src, meas_idx, cf.Ac, cf.Bc, cf.Cc, cf.Dc, cf.w0, cf.u0, cf.xc0,
         cf.u_min, cf.u_max, actuator.u_min, actuator.u_max, float(actuator.quantum or 0.0),
         int(loop.control_delay), u_inits, refs, dvs, dus, Ts,
         int(substeps), ip, iv, float(lo), float(hi), bool(stop_on_loss),

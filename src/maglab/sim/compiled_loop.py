@@ -38,7 +38,7 @@ def output_selection(plant) -> np.ndarray | None:
 @njit(cache=True)
 def run_loop(kind, theta, x0, out_idx, noise, s_quant, s_low, s_high, meas_delay,
          has_est, xh0, Ae, Be, Le, ce,
-         needs_state, Ac, Bc, Cc, Dc, w0, u0c, xc0, cu_min, cu_max,
+         meas_src, meas_idx, Ac, Bc, Cc, Dc, w0, u0c, xc0, cu_min, cu_max,
          a_min, a_max, a_quant, ctrl_delay, u_init,
          ref, dv, du, Ts, substeps, ip, iv, lo, hi, stop_on_loss, loss_steps,
          T, X, Y, XH, U, R, ev_t, ev_code):
@@ -96,15 +96,16 @@ def run_loop(kind, theta, x0, out_idx, noise, s_quant, s_low, s_high, meas_delay
                 xn[i] = acc
             xh[:] = xn
             XH[k] = xh
-        if needs_state:
-            src = xh if has_est else x
-            for i in range(n):
-                w[i] = src[i] - w0[i]
-            w[n] = ref[k] - w0[n]
-        else:
-            for i in range(p):
-                w[i] = yk[i] - w0[i]
-            w[p] = ref[k] - w0[p]
+        # controller input: selected entries of the true state (0), the estimate (1) or the
+        # measurements (2), then the reference
+        for i in range(nw - 1):
+            if meas_src == 0:
+                w[i] = x[meas_idx[i]] - w0[i]
+            elif meas_src == 1:
+                w[i] = xh[meas_idx[i]] - w0[i]
+            else:
+                w[i] = yk[meas_idx[i]] - w0[i]
+        w[nw - 1] = ref[k] - w0[nw - 1]
         for i in range(m):
             acc = u0c[i]
             for j in range(nc):

@@ -25,6 +25,7 @@ from maglab.linear import equilibrium
 from maglab.sim.actuators import Actuator, Disturbance, default_actuator
 from maglab.sim.integrate import adaptive_sample, rk4_inplace, rk4_sample
 from maglab.sim.kernels import mechanics, plant_kind, plant_theta, python_rhs
+from maglab.sim.linear_form import EstimatorForm
 from maglab.sim.sensors import SensorModel
 from maglab.sim.trajectory import Event, Trajectory
 
@@ -163,6 +164,41 @@ def simulate(plant, loop: ClosedLoop, reference, *, duration: float | None = Non
 _WHERE = {-1: "coil", 1: "floor"}
 
 
+def _routing(plant, loop):
+    """Which signals feed the estimator and the controller, by name.
+
+    Returns ``(est_idx, src, ctrl_idx)``: the plant outputs the estimator reads (its
+    ``output_names``, default all), and for the controller the source (0 true state, 1 the
+    estimate, 2 the measurements) and the indices of the entries it reads (its
+    ``measurement_names``, default all states or all outputs). With an estimator, an
+    output-feedback controller reads the estimated values of its outputs (the rig's PID-with-KF
+    runs).
+    """
+    outs = [s.name for s in plant.outputs]
+    states = [s.name for s in plant.states]
+    ctrl, est = loop.controller, loop.estimator
+
+    def indices(names, pool, what):
+        missing = [n for n in names if n not in pool]
+        if missing:
+            raise ParameterError(
+                f"simulate: the {what} reads {missing[0]!r}, which {plant.name} does not have "
+                f"(it has {', '.join(pool)})"
+            )
+        return np.array([pool.index(n) for n in names], dtype=np.int64)
+
+    est_idx = None
+    if est is not None:
+        est_idx = indices(tuple(getattr(est, "output_names", outs)), outs, "estimator")
+    if ctrl.needs == "state":
+        names = tuple(getattr(ctrl, "measurement_names", states))
+        return est_idx, (1 if est is not None else 0), indices(names, states, "controller")
+    names = tuple(getattr(ctrl, "measurement_names", outs))
+    if est is not None and all(n in states for n in names):
+        return est_idx, 1, indices(names, states, "controller")
+    return est_idx, 2, indices(names, outs, "controller")
+
+
 def _sampled(fun, times: np.ndarray, what: str) -> np.ndarray:
     """``fun`` at every sample time: vectorised when it accepts an array, else per sample."""
     values = None
@@ -181,6 +217,7 @@ def _sampled(fun, times: np.ndarray, what: str) -> np.ndarray:
 def _run_python(plant, loop, x, est_x0, op0, refs, dvs, dus, rng, Ts, method, compiled,
                 substeps, ip, iv, lo, hi, stop_on_loss, loss_steps):
     ctrl, est, sensors = loop.controller, loop.estimator, loop.sensors
+    est_idx, src, ctrl_idx = _routing(plant, loop)
     if compiled:
         kind, theta, work = plant_kind(plant), plant_theta(plant), np.empty((5, x.size))
     else:
@@ -206,11 +243,9 @@ def _run_python(plant, loop, x, est_x0, op0, refs, dvs, dus, rng, Ts, method, co
         meas_buf.append(y)
         y_used = meas_buf.popleft() if len(meas_buf) > loop.measurement_delay else meas_buf[0]
         if est is not None:
-            x_hat = est.update(y_used, u_prev)
+            x_hat = est.update(y_used[est_idx], u_prev)
             XH[k] = x_hat
-            measurement = x_hat if ctrl.needs == "state" else y_used
-        else:
-            measurement = x if ctrl.needs == "state" else y_used
+        measurement = (x if src == 0 else x_hat if src == 1 else y_used)[ctrl_idx]
         u_cmd = actuator.apply(ctrl.step(measurement, r))
         info = getattr(ctrl, "last_info", None)
         if isinstance(info, dict) and "solve_time" in info:
@@ -265,14 +300,19 @@ def _compiled_ready(plant, loop):
     eform = est.linear_form() if est is not None else None
     if cform is None or (est is not None and eform is None):
         return None
-    return idx, cform, eform
+    est_idx, src, ctrl_idx = _routing(plant, loop)
+    if eform is not None:  # estimator gain on the plant's full output vector
+        Le = np.zeros((eform.Le.shape[0], idx.size))
+        Le[:, est_idx] = eform.Le
+        eform = EstimatorForm(Ae=eform.Ae, Be=eform.Be, Le=Le, ce=eform.ce)
+    return idx, cform, eform, src, ctrl_idx
 
 
 def _run_compiled(plant, loop, ready, x, est_x0, op0, refs, dvs, dus, rng, Ts, substeps, ip,
                   iv, lo, hi, stop_on_loss, loss_steps):
     from maglab.sim.compiled_loop import run_loop
 
-    idx, cf, ef = ready
+    idx, cf, ef, meas_src, meas_idx = ready
     ctrl, est = loop.controller, loop.estimator
     ctrl.reset()
     if est is not None:
@@ -306,7 +346,7 @@ def _run_compiled(plant, loop, ready, x, est_x0, op0, refs, dvs, dus, rng, Ts, s
         plant_kind(plant), plant_theta(plant), np.asarray(x, dtype=float), idx, noise,
         s_quant, s_low, s_high,
         int(loop.measurement_delay), has_est, np.asarray(est_x0, dtype=float), Ae, Be, Le, ce,
-        ctrl.needs == "state", cf.Ac, cf.Bc, cf.Cc, cf.Dc, cf.w0, cf.u0, cf.xc0, cf.u_min,
+        meas_src, meas_idx, cf.Ac, cf.Bc, cf.Cc, cf.Dc, cf.w0, cf.u0, cf.xc0, cf.u_min,
         cf.u_max, actuator.u_min, actuator.u_max, float(actuator.quantum or 0.0),
         int(loop.control_delay), np.asarray(op0.u, dtype=float), refs, dvs, dus, Ts,
         int(substeps), ip, iv, float(lo), float(hi), bool(stop_on_loss), int(loss_steps),
