@@ -6,7 +6,8 @@ import pytest
 
 PACKAGES = ["maglab", "maglab.errors", "maglab.units", "maglab.plants", "maglab.linear",
             "maglab.experiments", "maglab.cli", "maglab.sim",
-            "maglab.ident", "maglab.plants.platen", "maglab.estimation"]
+            "maglab.ident", "maglab.plants.platen", "maglab.estimation",
+            "maglab.control"]
 
 
 @pytest.mark.parametrize("name", PACKAGES)
