@@ -60,7 +60,7 @@ class LinearStateFeedback:
     needs = "state"
 
     def __init__(self, plant, position, Ts=1e-3, ki=0.0):
-        from maglab.sim.linear_form import ControllerForm
+        from maglab.linear.forms import ControllerForm
 
         base = StateFeedback(plant, position, Ts)
         self.K, self.op, self.Ts = base.K, base.op, Ts
@@ -105,7 +105,7 @@ class SteadyKalman:
     def __init__(self, plant, position, Ts=1e-3):
         from scipy.linalg import solve_discrete_are
 
-        from maglab.sim.linear_form import EstimatorForm
+        from maglab.linear.forms import EstimatorForm
 
         op = equilibrium(plant, position=position)
         d = linearize(plant, op, outputs=[s.name for s in plant.outputs]).discretize(Ts)

@@ -281,6 +281,26 @@ class ControllerBase:
     def _realization_matrices(self, *, discrete: bool):  # pragma: no cover - overridden
         raise NotImplementedError
 
+    #: Whether ``step`` is exactly the discrete realization followed by the output clip (no
+    #: anti-windup, scheduling or internal use of the saturated input); subclasses decide.
+    linear_runtime: bool = False
+
+    def linear_form(self):
+        """The :class:`~maglab.linear.forms.ControllerForm` of the runtime, for the
+        simulator's compiled loop; ``None`` when ``step`` is not linear up to the clip."""
+        if not self.linear_runtime or self.Ts is None:
+            return None
+        from maglab.linear.forms import ControllerForm
+
+        A, B, C, D = (np.atleast_2d(np.asarray(a, dtype=float))
+                      for a in self._realization_matrices(discrete=True))
+        offset = self.x_op if self.needs == "state" else self.y_op
+        return ControllerForm(
+            Ac=A, Bc=B, Cc=C, Dc=D, w0=np.concatenate([offset, [self.r_op]]), u0=self.u_op,
+            xc0=np.zeros(A.shape[0]), u_min=self.u_min,
+            u_max=self.u_max,
+        )
+
     def _static(self, D: np.ndarray):
         """Matrices of a memoryless realization ``u = D [measurement; r]``."""
         D = np.atleast_2d(np.asarray(D, dtype=float))

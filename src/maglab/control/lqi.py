@@ -117,6 +117,10 @@ class LQIController(ControllerBase):
         self._c0 = self.u_op + self.Kx @ self.x_op
         self.xi = 0.0
 
+    @property
+    def linear_runtime(self) -> bool:  # conditional integration is not linear
+        return self.anti_windup == "none"
+
     def reset(self) -> None:
         self.xi = 0.0
         self.last_info = {}

@@ -38,6 +38,7 @@ class StateFeedback(ControllerBase):
     """
 
     needs = "state"
+    linear_runtime = True
 
     def __init__(self, *, model: LinearModel, K, Ts: float | None, method: str,
                  Nx=None, Nu=None, u_min=None, u_max=None, design: dict | None = None,

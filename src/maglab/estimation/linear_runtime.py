@@ -24,28 +24,19 @@ simulator's compiled loop.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from maglab.errors import ParameterError
 from maglab.estimation._util import frozen
+from maglab.linear.forms import EstimatorForm
 
 __all__ = ["AffineEstimatorForm", "LinearEstimator"]
 
 _dot = np.dot
 
 
-@dataclass(frozen=True, eq=False)
-class AffineEstimatorForm:
-    """``x_hat = Ae x_hat_prev + Be u_prev + Le y + ce`` (C-contiguous float arrays of shapes
-    ``(n, n)``, ``(n, m)``, ``(n, p)``, ``(n,)``); the fields of the simulator's
-    ``EstimatorForm``."""
-
-    Ae: np.ndarray
-    Be: np.ndarray
-    Le: np.ndarray
-    ce: np.ndarray
+#: ``x_hat = Ae x_hat_prev + Be u_prev + Le y + ce``: the simulator's estimator form.
+AffineEstimatorForm = EstimatorForm
 
 
 class LinearEstimator:

@@ -23,6 +23,7 @@ from maglab.linear.analysis import (
     unstable_poles,
     zeros,
 )
+from maglab.linear.forms import ControllerForm, EstimatorForm
 from maglab.linear.levitation import LevitationRegion, levitation_region, max_levitation_distance
 from maglab.linear.linearize import linearize, numerical_jacobians
 from maglab.linear.model import DISCRETIZATION_METHODS, LinearModel
@@ -39,6 +40,8 @@ from maglab.linear.timing import (
 
 __all__ = [
     "DISCRETIZATION_METHODS",
+    "ControllerForm",
+    "EstimatorForm",
     "LevitationRegion",
     "LinearAnalysis",
     "LinearModel",

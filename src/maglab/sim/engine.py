@@ -22,10 +22,10 @@ import numpy as np
 
 from maglab.errors import ParameterError
 from maglab.linear import equilibrium
+from maglab.linear.forms import EstimatorForm
 from maglab.sim.actuators import Actuator, Disturbance, default_actuator
 from maglab.sim.integrate import adaptive_sample, rk4_inplace, rk4_sample
 from maglab.sim.kernels import mechanics, plant_kind, plant_theta, python_rhs
-from maglab.sim.linear_form import EstimatorForm
 from maglab.sim.sensors import SensorModel
 from maglab.sim.trajectory import Event, Trajectory
 

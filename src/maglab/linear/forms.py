@@ -1,4 +1,7 @@
-"""Linear forms of runtime controllers and estimators, for the compiled loop.
+"""Linear forms of runtime controllers and estimators, for the simulator's compiled loop.
+
+They live in the linear layer so that ``control`` and ``estimation`` can return them and
+``sim`` can run them without either importing the other.
 
 A runtime object that is an affine discrete-time system can describe itself with
 ``linear_form()``; the simulator then runs the whole loop compiled (numba) instead of calling
