@@ -70,7 +70,8 @@ class ClosedLoop:
 def simulate(plant, loop: ClosedLoop, reference, *, duration: float | None = None,
              x0=None, rng: np.random.Generator | None = None, method: str = "rk4",
              substeps: int = 2, stop_on_loss: bool = True, loss_time: float = 0.25,
-             estimator_x0=None, engine: str = "auto") -> Trajectory:
+             estimator_x0=None, engine: str = "auto",
+             platform: float | None = None) -> Trajectory:
     """Run the closed loop ``loop`` around ``plant`` following ``reference`` (a function of t).
 
     Parameters
@@ -88,6 +89,9 @@ def simulate(plant, loop: ClosedLoop, reference, *, duration: float | None = Non
         End the run once the ball has rested on the coil or the floor for ``loss_time`` [s].
     estimator_x0 : (n,), optional
         Initial estimate; default the equilibrium at ``reference(0)``.
+    platform : float, optional
+        A support under the ball at this position [m] (the rig's adjustable platform, on which
+        its logged runs start); default the plant's own floor.
     engine : {"auto", "python", "compiled"}
         ``"compiled"`` runs the whole loop in numba (needs ``linear_form()`` on the controller
         and estimator, a built-in plant and sensors without a nonlinear characteristic);
@@ -111,6 +115,12 @@ def simulate(plant, loop: ClosedLoop, reference, *, duration: float | None = Non
     n, m = len(plant.states), len(plant.inputs)
     ip, iv, mass = mechanics(plant)
     lo, hi = plant.position_bounds
+    if platform is not None:
+        if not (lo < platform <= hi):
+            raise ParameterError(
+                f"simulate: platform = {platform!r} m must lie in ({lo}, {hi}] m, the travel"
+            )
+        hi = float(platform)
     op0 = equilibrium(plant, position=float(reference(0.0)))
     x = np.array(op0.x if x0 is None else x0, dtype=float)
     if x.shape != (n,):
