@@ -1,0 +1,122 @@
+"""``maglab compare``: the controller comparison on standard tests (the main job)."""
+
+from __future__ import annotations
+
+import sys
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from maglab.cli.common import dump_json, length
+from maglab.cli.simulate_cmd import METRIC_HEADERS, format_metrics_row, on_off
+
+__all__ = ["register", "STUDIES"]
+
+#: Named comparisons: (controllers, estimators, references).
+STUDIES = {
+    # seed 001 section 8.1 and the rig's runs (data README)
+    "controllers": ("pid-antiwindup,pid-scheduled,lqr-tracking,lqi,mpc", "kf",
+                    "stairs,updown,sine-fast,sine-slow"),
+    # seed 001 section 8.2: estimators under LQR tracking on the slow sine
+    "estimators": ("lqr-tracking", "none,low-pass,luenberger,kf,ekf", "sine-smooth"),
+}
+
+
+def _split(text: str) -> list[str]:
+    return [t.strip() for t in text.split(",") if t.strip()]
+
+
+def register(app: typer.Typer, console) -> None:
+    @app.command("compare")
+    def compare_command(
+        study: Annotated[str, typer.Option(help="controllers or estimators.")] = "controllers",
+        plants: Annotated[str, typer.Option(help="Comma-separated presets.")] = "inteco-rig",
+        plant_file: Annotated[str | None, typer.Option("--plant-file",
+                                                       help="Preset file.")] = None,
+        at: Annotated[str | None, typer.Option("--at", help="Design point.")] = None,
+        controllers: Annotated[str | None, typer.Option(help="Comma-separated names.")] = None,
+        estimators: Annotated[str | None, typer.Option(help="Comma-separated names.")] = None,
+        references: Annotated[str | None, typer.Option(help="Comma-separated names.")] = None,
+        noise: Annotated[str, typer.Option(help="Sensor noise: on or off.")] = "on",
+        seed: Annotated[int, typer.Option(help="Random seed.")] = 1,
+        as_json: Annotated[bool, typer.Option("--json", help="JSON rows on stdout.")] = False,
+        out: Annotated[str | None, typer.Option(help="Directory for plots and report.")] = None,
+    ) -> None:
+        """Run every controller x estimator x reference and compare the metrics."""
+        from maglab.errors import ParameterError
+        from maglab.experiments.designs import design_controller, design_estimator
+        from maglab.experiments.rig_results import rig_rms_error
+        from maglab.experiments.runner import Scenario, build_plant, run
+
+        if study not in STUDIES:
+            raise ParameterError(f"--study must be one of {', '.join(STUDIES)}, got {study!r}")
+        c_def, e_def, r_def = STUDIES[study]
+        ctrl_names = _split(controllers or c_def)
+        est_names = _split(estimators or e_def)
+        ref_names = _split(references or r_def)
+        plant_specs = [None] if plant_file else _split(plants)
+        position = length(at, name="--at") if at else None
+        noisy = on_off(noise, name="--noise")
+        scenarios = [Scenario(plant=p or "inteco-rig", plant_file=plant_file, position=position,
+                              controller=c, estimator=e, reference=r, noise=noisy, seed=seed)
+                     for p in plant_specs for r in ref_names for c in ctrl_names
+                     for e in est_names]
+        # check every name (and design) before the long part, so that a typo costs nothing
+        from maglab.sim import reference_by_name
+
+        for r in ref_names:
+            reference_by_name(r)
+        for p in plant_specs:
+            plant = build_plant(Scenario(plant=p or "inteco-rig", plant_file=plant_file))
+            for c in ctrl_names:
+                design_controller(c, plant, position=position)
+            for e in est_names:
+                design_estimator(e, plant, position=position)
+        results = []
+        err = Console(stderr=True)
+        with Progress(TextColumn("{task.description}"), BarColumn(),
+                      TextColumn("{task.completed}/{task.total}"), TimeElapsedColumn(),
+                      console=err, transient=True, disable=not sys.stderr.isatty()) as bar:
+            task = bar.add_task("simulating", total=len(scenarios))
+            for sc in scenarios:
+                bar.update(task, description=f"{sc.controller} + {sc.estimator} on "
+                                             f"{sc.reference}")
+                results.append(run(sc))
+                bar.advance(task)
+        rows = []
+        for res in results:
+            row = res.row()
+            plant = build_plant(res.scenario)
+            row["rig_rms_error"] = rig_rms_error(res.scenario.reference, res.scenario.controller,
+                                                 res.scenario.estimator, plant)
+            rows.append(row)
+        files: list[str] = []
+        if out is not None:
+            from maglab.experiments.report import write_compare_report
+
+            report = write_compare_report(results, out, title=f"maglab compare ({study})")
+            files = [str(report["html"])] + [str(f) for f in report["figures"]]
+        if as_json:
+            print(dump_json({"rows": rows, "files": files}))
+            return
+        t = Table(title=f"maglab compare: {study}", title_justify="left")
+        for col in ["plant", "reference", "controller", "estimator", "status"]:
+            t.add_column(col)
+        for h in METRIC_HEADERS:
+            t.add_column(h, justify="right")
+        t.add_column("rig RMS* [mm]", justify="right")
+        for row in rows:
+            rig = row["rig_rms_error"]
+            t.add_row(row["plant"], row["reference"], row["controller"], row["estimator"],
+                      row["status"], *format_metrics_row(row["metrics"]),
+                      "-" if rig is None else f"{rig * 1e3:.3f}")
+        console.print(t)
+        if any(row["rig_rms_error"] is not None for row in rows):
+            console.print("* the real rig's RMS error over its whole run, from lift-off off the "
+                          "platform (data README); the simulated runs start at the set point "
+                          "(see `maglab replay` for the like-for-like comparison)")
+        for f in files:
+            console.print(f"wrote {f}")

@@ -1,0 +1,92 @@
+"""``maglab replay``: a real closed-loop log replayed in the simulator."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.table import Table
+
+from maglab.cli.common import dump_json, load_plant
+from maglab.errors import ParameterError
+
+__all__ = ["register", "designs_from_log_name"]
+
+_CONTROLLERS = {"pid_anti_windup": "pid-antiwindup", "pid_gain_scheduling": "pid-scheduled",
+                "lqr_tracking": "lqr-tracking", "lqi": "lqi", "mpc": "mpc"}
+_ESTIMATORS = {"kf": "kf", "ekf": "ekf", "low_pass": "low-pass", "lo": "luenberger",
+               "no_filter": "none"}
+
+
+def designs_from_log_name(path) -> tuple[str | None, str | None]:
+    """``(controller, estimator)`` design names from a log name like ``lqr_tracking-kf.mat``."""
+    stem = Path(path).stem
+    ctrl, _, est = stem.partition("-")
+    return _CONTROLLERS.get(ctrl), _ESTIMATORS.get(est)
+
+
+def register(app: typer.Typer, console) -> None:
+    @app.command("replay")
+    def replay_command(
+        logs: Annotated[list[str], typer.Argument(help="Closed-loop log(s) (.mat, logouts).")],
+        controller: Annotated[str | None, typer.Option(
+            help="Controller design (default: from the file name).")] = None,
+        estimator: Annotated[str | None, typer.Option(
+            help="Estimator design (default: from the file name).")] = None,
+        plant: Annotated[str, typer.Option(help="Plant preset.")] = "inteco-rig",
+        plant_file: Annotated[str | None, typer.Option("--plant-file",
+                                                       help="Preset file.")] = None,
+        seed: Annotated[int, typer.Option(help="Random seed of the sensor noise.")] = 1,
+        as_json: Annotated[bool, typer.Option("--json", help="JSON on stdout.")] = False,
+        out: Annotated[str | None, typer.Option(help="Directory for plots.")] = None,
+    ) -> None:
+        """Drive the simulator with a logged reference and the same design; report the
+        sim-versus-rig RMS deviation of position and control."""
+        from maglab.experiments.replay import replay
+
+        model = load_plant(plant if plant_file is None else None, plant_file=plant_file)
+        results = []
+        for log in logs:
+            if not Path(log).is_file():
+                from maglab.errors import DataFormatError
+
+                raise DataFormatError(f"{log}: no such log file")
+            c_guess, e_guess = designs_from_log_name(log)
+            c, e = controller or c_guess, estimator or e_guess
+            if c is None or e is None:
+                raise ParameterError(
+                    f"{log}: cannot tell the design from the file name; give --controller and "
+                    "--estimator"
+                )
+            results.append((log, c, e, replay(log, model, controller=c, estimator=e,
+                                              seed=seed)))
+        files: list[str] = []
+        if out is not None:
+            from maglab.experiments.report import write_replay_report
+
+            report = write_replay_report([r for *_, r in results], out)
+            files = [str(report["html"])] + [str(f) for f in report["figures"]]
+        rows = [{"log": log, "controller": c, "estimator": e, "status": r.trajectory.status,
+                 "rms_position_deviation": r.rms_position_deviation,
+                 "rms_control_deviation": r.rms_control_deviation,
+                 "rig_rms_error": r.rig_rms_error, "sim_rms_error": r.sim_rms_error}
+                for log, c, e, r in results]
+        if as_json:
+            payload = {**rows[0], "files": files} if len(rows) == 1 else {"runs": rows,
+                                                                           "files": files}
+            print(dump_json(payload))
+            return
+        t = Table(title=f"replay on {model.name}", title_justify="left")
+        for col in ("log", "design", "status", "dev z [mm]", "dev u", "rig RMS [mm]",
+                    "sim RMS [mm]"):
+            t.add_column(col, justify="left" if col in ("log", "design", "status") else "right")
+        for row in rows:
+            t.add_row(Path(row["log"]).parent.name + "/" + Path(row["log"]).name,
+                      f"{row['controller']} + {row['estimator']}", row["status"],
+                      f"{row['rms_position_deviation'] * 1e3:.3f}",
+                      f"{row['rms_control_deviation']:.3f}",
+                      f"{row['rig_rms_error'] * 1e3:.3f}", f"{row['sim_rms_error'] * 1e3:.3f}")
+        console.print(t)
+        for f in files:
+            console.print(f"wrote {f}")

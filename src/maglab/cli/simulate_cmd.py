@@ -1,0 +1,118 @@
+"""``maglab simulate``: one closed-loop run of a scenario."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.table import Table
+
+from maglab.cli.common import dump_json, length, period
+from maglab.errors import ParameterError
+from maglab.units import parse_quantity
+
+__all__ = ["register", "format_metrics_row"]
+
+_ON_OFF = {"on": True, "off": False, "true": True, "false": False, "1": True, "0": False}
+
+
+def on_off(text: str | None, *, name: str) -> bool | None:
+    if text is None:
+        return None
+    try:
+        return _ON_OFF[text.lower()]
+    except KeyError:
+        raise ParameterError(f"{name} must be on or off, got {text!r}") from None
+
+
+def format_metrics_row(m: dict) -> list[str]:
+    """Table cells: RMS error [mm], IAE [mm s], overshoot [%], settling [s], ss error [mm],
+    control RMS, total variation, saturation [%]."""
+    def f(v, scale=1.0, fmt="{:.3g}"):
+        return "-" if v is None or v != v else fmt.format(v * scale)
+
+    return [f(m.get("rms_error"), 1e3, "{:.3f}"), f(m.get("iae"), 1e3), f(m.get("overshoot"),
+            100.0, "{:.1f}"), f(m.get("settling_time"), 1.0, "{:.2f}"),
+            f(m.get("steady_state_error"), 1e3, "{:.3f}"), f(m.get("control_rms")),
+            f(m.get("control_total_variation")), f(m.get("saturation_fraction"), 100.0,
+                                                    "{:.1f}")]
+
+
+METRIC_HEADERS = ["RMS err [mm]", "IAE [mm s]", "overshoot [%]", "settling [s]",
+                  "ss err [mm]", "u RMS", "u TV", "sat [%]"]
+
+
+def register(app: typer.Typer, console) -> None:
+    @app.command("simulate")
+    def simulate_command(
+        scenario: Annotated[str | None, typer.Argument(help="Scenario TOML file.")] = None,
+        plant: Annotated[str | None, typer.Option(help="Plant preset.")] = None,
+        plant_file: Annotated[str | None, typer.Option("--plant-file",
+                                                       help="Preset file.")] = None,
+        at: Annotated[str | None, typer.Option("--at", help="Design point, e.g. 10mm.")] = None,
+        x0: Annotated[str | None, typer.Option("--x0", help="Initial position.")] = None,
+        controller: Annotated[str | None, typer.Option(help="Controller name or .toml.")] = None,
+        estimator: Annotated[str | None, typer.Option(help="Estimator name.")] = None,
+        reference: Annotated[str | None, typer.Option(help="Reference name or file:PATH.")
+                             ] = None,
+        duration: Annotated[str | None, typer.Option(help="Run length, e.g. 15s.")] = None,
+        noise: Annotated[str | None, typer.Option(help="Sensor noise: on or off.")] = None,
+        seed: Annotated[int | None, typer.Option(help="Random seed.")] = None,
+        Ts: Annotated[str | None, typer.Option("--Ts", help="Sampling period.")] = None,
+        model: Annotated[str | None, typer.Option(help="inteco: reduced or full.")] = None,
+        as_json: Annotated[bool, typer.Option("--json", help="JSON on stdout.")] = False,
+        out: Annotated[str | None, typer.Option(help="Directory for files.")] = None,
+    ) -> None:
+        """Simulate one closed loop (sensors, estimator, controller, actuator, plant)."""
+        from maglab.experiments.runner import Scenario, load_scenario, run
+
+        base = load_scenario(scenario) if scenario else Scenario()
+        sc = base.with_options(
+            plant=plant, plant_file=plant_file,
+            position=length(at, name="--at") if at else None,
+            x0_position=length(x0, name="--x0") if x0 else None,
+            controller=controller, estimator=estimator, reference=reference,
+            duration=parse_quantity(duration, "time", name="--duration") if duration else None,
+            noise=on_off(noise, name="--noise"), seed=seed,
+            Ts=period(Ts, name="--Ts") if Ts else None, model=model,
+        )
+        if plant is not None and plant_file is None:  # --plant overrides the file's plant
+            sc = dataclasses.replace(sc, plant_file=None)
+        result = run(sc)
+        tr = result.trajectory
+        files: list[str] = []
+        if out is not None:
+            outdir = Path(out)
+            ref = Path(sc.reference[5:]).stem if sc.reference.startswith("file:") else sc.reference
+            stem = f"{result.plant}-{Path(sc.controller).stem}-{sc.estimator}-{ref}"
+            for suffix in (".npz", ".csv", ".mat"):
+                files.append(str(tr.save(outdir / f"{stem}{suffix}")))
+            files += _plots(result, outdir, stem)
+        payload = {"plant": result.plant, "controller": sc.controller,
+                   "estimator": sc.estimator, "reference": sc.reference, "status": tr.status,
+                   "metrics": tr.metrics(), "events": [e.as_dict() for e in tr.events],
+                   "files": files}
+        if as_json:
+            print(dump_json(payload))
+            return
+        t = Table(title=f"{result.plant}: {sc.controller} + {sc.estimator} on {sc.reference} "
+                        f"({tr.time[-1] + tr.Ts:.3g} s)", title_justify="left")
+        t.add_column("status")
+        for h in METRIC_HEADERS:
+            t.add_column(h, justify="right")
+        t.add_row(tr.status, *format_metrics_row(payload["metrics"]))
+        console.print(t)
+        for e in tr.events[:10]:
+            console.print(f"  t = {e.t:.3f} s  {e.kind}")
+        for f in files:
+            console.print(f"wrote {f}")
+
+
+def _plots(result, outdir: Path, stem: str) -> list[str]:
+    try:
+        from maglab.experiments.plots import plot_time_responses
+    except ImportError:  # the report module is optional until it lands
+        return []
+    return [str(plot_time_responses([result], outdir / f"{stem}.png"))]

@@ -1,0 +1,93 @@
+"""maglab simulate / compare / replay: JSON contracts and one-line errors."""
+
+import json
+from pathlib import Path
+
+import pytest
+
+from maglab.cli import main
+
+DATA = next((p for p in (Path(__file__).resolve().parents[2] / "shared" / "data" / "inteco-mls",
+                         Path(__file__).resolve().parents[1].parent / "shared" / "data"
+                         / "inteco-mls") if p.exists()), None)
+
+
+def run(capsys, *args):
+    code = main(list(args))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_simulate_json_contract(capsys, tmp_path):
+    code, out, err = run(capsys, "simulate", "--controller", "lqi", "--reference", "updown",
+                         "--duration", "4s", "--seed", "3", "--json", "--out", str(tmp_path))
+    assert code == 0, err
+    data = json.loads(out)
+    assert data["status"] == "ok"
+    for key in ("rms_error", "iae", "ise", "itae", "overshoot", "settling_time",
+                "steady_state_error", "control_rms", "control_total_variation",
+                "saturation_fraction"):
+        assert key in data["metrics"]
+    assert data["metrics"]["rms_error"] < 1e-3
+    assert any(f.endswith(".mat") for f in data["files"])
+    assert all(Path(f).exists() for f in data["files"])
+
+
+def test_simulate_is_reproducible_and_seed_matters(capsys):
+    args = ("simulate", "--controller", "lqr-tracking", "--duration", "1s", "--json")
+    a = json.loads(run(capsys, *args, "--seed", "1")[1])["metrics"]["rms_error"]
+    b = json.loads(run(capsys, *args, "--seed", "1")[1])["metrics"]["rms_error"]
+    c = json.loads(run(capsys, *args, "--seed", "2")[1])["metrics"]["rms_error"]
+    assert a == b and a != c
+
+
+def test_simulate_scenario_file_and_loss_status(capsys, tmp_path):
+    f = tmp_path / "s.toml"
+    f.write_text('plant = "inteco-rig"\ncontroller = "lqr"\nestimator = "none"\n'
+                 'reference = "step"\nx0_position = "26mm"\nduration = "2s"\nnoise = false\n')
+    code, out, _ = run(capsys, "simulate", str(f), "--json")
+    data = json.loads(out)
+    assert code == 0 and data["status"] == "levitation-lost"
+    assert data["events"][0]["kind"] == "contact-floor"
+
+
+def test_compare_json_rows(capsys):
+    code, out, err = run(capsys, "compare", "--controllers", "lqr-tracking,pid-antiwindup",
+                         "--references", "sine-fast", "--json")
+    assert code == 0, err
+    rows = json.loads(out)["rows"]
+    assert [r["controller"] for r in rows] == ["lqr-tracking", "pid-antiwindup"]
+    for r in rows:
+        assert set(r) >= {"plant", "controller", "estimator", "reference", "status", "metrics"}
+        assert r["status"] == "ok"
+    assert rows[0]["rig_rms_error"] == pytest.approx(0.365e-3)
+
+
+@pytest.mark.skipif(DATA is None, reason="shared/data/inteco-mls not found")
+def test_replay_json_and_accuracy(capsys):
+    log = DATA / "closed-loop" / "multisteps_stairs" / "lqr_tracking-kf.mat"
+    code, out, err = run(capsys, "replay", str(log), "--json")
+    assert code == 0, err
+    data = json.loads(out)
+    # issue 4: <= 0.25 mm on this log
+    assert data["rms_position_deviation"] <= 0.25e-3
+    assert data["rms_control_deviation"] < 0.15
+    assert data["status"] == "ok"
+
+
+@pytest.mark.parametrize("args, fragment", [
+    (("simulate", "--controller", "bogus"), "unknown controller 'bogus'"),
+    (("simulate", "--estimator", "magic"), "unknown estimator 'magic'"),
+    (("simulate", "--reference", "zig"), "unknown reference 'zig'"),
+    (("simulate", "--noise", "maybe"), "--noise must be on or off"),
+    (("simulate", "--duration", "5kg"), "not a time unit"),
+    (("simulate", "--plant", "nosuch"), "unknown plant preset"),
+    (("simulate", "/nonexistent.toml"), "no such scenario file"),
+    (("compare", "--study", "everything"), "--study must be one of"),
+    (("compare", "--controllers", "lqr-tracking,wrong"), "unknown controller 'wrong'"),
+    (("replay", "/nonexistent.mat"), "no such log file"),
+])
+def test_bad_input_is_one_line_exit_2(capsys, args, fragment):
+    code, out, err = run(capsys, *args)
+    assert code == 2
+    assert fragment in err and len(err.strip().splitlines()) == 1
