@@ -91,3 +91,21 @@ def test_bad_input_is_one_line_exit_2(capsys, args, fragment):
     code, out, err = run(capsys, *args)
     assert code == 2
     assert fragment in err and len(err.strip().splitlines()) == 1
+
+
+def test_simulate_platen_from_55_to_60mm(capsys):
+    # issue 6: maglab simulate --plant platen (seed 002's LQR, Q = diag(100,1,...), R = I4)
+    code, out, err = run(capsys, "simulate", "--plant", "platen", "--controller",
+                         "lqr-tracking", "--estimator", "none", "--reference", "60mm", "--x0",
+                         "55mm", "--duration", "1s", "--noise", "off", "--json")
+    assert code == 0, err
+    data = json.loads(out)
+    assert data["status"] == "ok"
+    assert data["metrics"]["max_abs_error"] == pytest.approx(5e-3, rel=1e-6)  # the start
+    assert abs(data["metrics"]["steady_state_error"]) < 1e-4
+
+
+def test_platen_refuses_single_input_designs(capsys):
+    code, _, err = run(capsys, "simulate", "--plant", "platen", "--controller", "pid",
+                       "--estimator", "none", "--reference", "60mm")
+    assert code == 2 and "not available for the platen" in err

@@ -18,6 +18,9 @@ tests); RST with all four poles at 0.9 and observer poles 0.8
 
 Manna preset: seed 003's pole placement (-25, -4.033 +- 2.955j), LQR case 3.
 
+Platen preset (seed 002): the LQR of ``Q = diag(100, 1, 1, 1, 1, 1)``, ``R = I4`` at a 60 mm gap
+(LQR and LQR tracking only; the other methods are single-input designs).
+
 Every design is made at the operating point ``position`` on the linearization, with the
 plant's input bounds.
 """
@@ -93,6 +96,14 @@ _MANNA = Recipe(
 )
 
 
+_PLATEN = Recipe(
+    family="platen", position=0.060, Ts=1e-3, Q=(100.0, 1.0, 1.0, 1.0, 1.0, 1.0), R=1.0,
+    integral_weight=100.0, pid=(0.0, 0.0, 0.0), place_poles=(), observer_poles=(),
+    kf_G=(), kf_Qn=(), kf_Rn=(), rst_poles=(), rst_observer=(), compensator_observer=(),
+    mpc_horizon=20, mpc_control_horizon=None,
+)
+
+
 def recipe_for(plant) -> Recipe:
     """The design defaults of ``plant``'s family."""
     kind = type(plant).__name__
@@ -102,6 +113,8 @@ def recipe_for(plant) -> Recipe:
         return _AGH
     if kind == "MannaPlant":
         return _MANNA
+    if kind == "PlatenPlant":
+        return _PLATEN
     raise ParameterError(
         f"{plant.name}: no standard designs for {kind}; design one with maglab.control and "
         "pass it to simulate()"
@@ -126,6 +139,8 @@ def design_controller(name: str, plant, *, position: float | None = None,
             "design file (.toml)"
         )
     rec = recipe_for(plant)
+    if rec.family == "platen" and name not in ("lqr", "lqr-tracking"):
+        raise ParameterError(f"{name}: not available for the platen; use lqr or lqr-tracking")
     position = rec.position if position is None else position
     Ts = rec.Ts if Ts is None else Ts
     model, full = _models(plant, position)
@@ -181,6 +196,8 @@ def design_estimator(name: str, plant, *, position: float | None = None,
     if name == "none":
         return None
     rec = recipe_for(plant)
+    if rec.family == "platen":
+        raise ParameterError(f"{name}: no standard estimator for the platen; use --estimator none")
     position = rec.position if position is None else position
     Ts = rec.Ts if Ts is None else Ts
     _, full = _models(plant, position)

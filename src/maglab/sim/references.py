@@ -204,14 +204,20 @@ REFERENCE_NAMES = tuple(_FACTORIES)
 
 
 def reference_by_name(name: str):
-    """A standard reference by name, or ``file:PATH`` to load one."""
+    """A standard reference by name, ``file:PATH`` to load one, or a length (``"60mm"``) for a
+    constant set point."""
     if name.startswith("file:"):
         return load_reference(name[5:])
+    if name and (name[0].isdigit() or name[0] == "."):
+        from maglab.units import parse_quantity
+
+        return Constant(parse_quantity(name, "length", name="reference"))
     try:
         return _FACTORIES[name]()
     except KeyError:
         raise ParameterError(
-            f"unknown reference {name!r}; allowed: {', '.join(REFERENCE_NAMES)} or file:PATH"
+            f"unknown reference {name!r}; allowed: {', '.join(REFERENCE_NAMES)}, file:PATH or a "
+            "constant position such as 10mm"
         ) from None
 
 
