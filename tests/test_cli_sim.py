@@ -6,10 +6,7 @@ from pathlib import Path
 import pytest
 
 from maglab.cli import main
-
-DATA = next((p for p in (Path(__file__).resolve().parents[2] / "shared" / "data" / "inteco-mls",
-                         Path(__file__).resolve().parents[1].parent / "shared" / "data"
-                         / "inteco-mls") if p.exists()), None)
+from shared_paths import DATA
 
 
 def run(capsys, *args):

@@ -24,6 +24,7 @@ from maglab.control.mpc import (
 from maglab.errors import ParameterError
 from maglab.linear import LinearModel, equilibrium, linearize
 from maglab.plants import get_plant
+from shared_paths import SEEDS
 
 Ts = 1e-3
 Q_RIG = [25000.0, 0.0, 0.16]
@@ -435,7 +436,7 @@ def test_table7_constraints():
     np.testing.assert_array_equal(kw2["u_max"], [1.0, 1.0])
 
 
-SEED001 = Path(__file__).resolve().parents[2] / "shared" / "seeds" / "001_db05f92725235a63.txt"
+SEED001 = (SEEDS or Path("/nonexistent")) / "001_db05f92725235a63.txt"
 
 
 @pytest.mark.skipif(not SEED001.exists(), reason="seed text not available")

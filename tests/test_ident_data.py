@@ -4,7 +4,6 @@ Recorded from the shared data: the identification files are sampled at 5 ms, not
 data README states for everything; the closed-loop logs are at 1 ms.
 """
 
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -23,19 +22,7 @@ from maglab.ident import (
     load_sensor_calibration,
     save_csv,
 )
-
-
-def _data_root() -> Path | None:
-    here = Path(__file__).resolve()
-    for cand in (here.parents[2] / "shared", here.parents[1] / "shared"):
-        if (cand / "data" / "inteco-mls").is_dir():
-            return cand / "data" / "inteco-mls"
-    return None
-
-
-DATA = _data_root()
-needs_data = pytest.mark.skipif(DATA is None, reason="shared/data/inteco-mls not found beside "
-                                                     "the repository")
+from shared_paths import DATA, needs_data
 
 
 @needs_data

@@ -39,17 +39,8 @@ from maglab.ident import (
 from maglab.ident.synthetic import force_ramp, levitation_log
 from maglab.plants import IntecoParams
 from maglab.plants.registry import INTECO_RIG, INTECO_TABLE4
+from shared_paths import DATA
 
-
-def _data_root() -> Path | None:
-    here = Path(__file__).resolve()
-    for cand in (here.parents[2] / "shared", here.parents[1] / "shared"):
-        if (cand / "data" / "inteco-mls").is_dir():
-            return cand / "data" / "inteco-mls"
-    return None
-
-
-DATA = _data_root()
 TABLE5 = IntecoParams()
 M_RIG = 0.06054
 

@@ -16,7 +16,6 @@ Recorded against the report:
 """
 
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -33,17 +32,8 @@ from maglab.ident import (
 from maglab.ident.synthetic import agh_current_response, current_steps
 from maglab.plants import AghParams, IntecoParams
 from maglab.plants.registry import INTECO_RIG, INTECO_TABLE4
+from shared_paths import DATA
 
-
-def _data_root() -> Path | None:
-    here = Path(__file__).resolve()
-    for cand in (here.parents[2] / "shared", here.parents[1] / "shared"):
-        if (cand / "data" / "inteco-mls").is_dir():
-            return cand / "data" / "inteco-mls"
-    return None
-
-
-DATA = _data_root()
 TABLE4 = {k: getattr(INTECO_TABLE4, k) for k in INDUCTANCE_NAMES}
 TABLE5 = {k: getattr(IntecoParams(), k) for k in INDUCTANCE_NAMES}
 

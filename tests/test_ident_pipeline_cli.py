@@ -11,19 +11,8 @@ from maglab.ident import identify_inteco
 from maglab.linear import equilibrium
 from maglab.plants import IntecoParams, IntecoPlant
 from maglab.plants.preset_file import load_plant_file, read_preset_file
+from shared_paths import DATA, needs_data
 
-
-def _data_root() -> Path | None:
-    here = Path(__file__).resolve()
-    for cand in (here.parents[2] / "shared", here.parents[1] / "shared"):
-        if (cand / "data" / "inteco-mls").is_dir():
-            return cand / "data" / "inteco-mls"
-    return None
-
-
-DATA = _data_root()
-needs_data = pytest.mark.skipif(DATA is None, reason="shared/data/inteco-mls not found beside "
-                                                     "the repository")
 TABLE5 = IntecoParams()
 
 

@@ -7,7 +7,6 @@ polynomial family of seed 000 (Table 4.1) is recovered from synthetic calibratio
 sensor.
 """
 
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -24,19 +23,8 @@ from maglab.ident import (
 )
 from maglab.ident.synthetic import noise_record, pwm_points, sensor_calibration
 from maglab.plants import AGH_SENSOR, IntecoParams
+from shared_paths import DATA, needs_data
 
-
-def _data_root() -> Path | None:
-    here = Path(__file__).resolve()
-    for cand in (here.parents[2] / "shared", here.parents[1] / "shared"):
-        if (cand / "data" / "inteco-mls").is_dir():
-            return cand / "data" / "inteco-mls"
-    return None
-
-
-DATA = _data_root()
-needs_data = pytest.mark.skipif(DATA is None, reason="shared/data/inteco-mls not found beside "
-                                                     "the repository")
 SENSOR = None if DATA is None else DATA / "identification" / "sensor"
 
 

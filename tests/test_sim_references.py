@@ -1,6 +1,5 @@
 """References: the seeds' standard tests and loading from files."""
 
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -8,10 +7,7 @@ import pytest
 from maglab.errors import DataFormatError, ParameterError
 from maglab.sim import REFERENCE_NAMES, Sampled, Staircase, load_reference, reference_by_name
 from maglab.sim.metrics import tracking_metrics
-
-DATA = next((p for p in (Path(__file__).resolve().parents[2] / "shared" / "data" / "inteco-mls",
-                         Path(__file__).resolve().parents[1].parent / "shared" / "data"
-                         / "inteco-mls") if p.exists()), None)
+from shared_paths import DATA
 
 
 @pytest.mark.parametrize("name", REFERENCE_NAMES)
