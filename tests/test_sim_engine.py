@@ -6,6 +6,7 @@ import pytest
 from maglab.errors import ParameterError
 from maglab.linear import equilibrium
 from maglab.plants import get_plant
+from maglab.plants.compiled import evaluate
 from maglab.sim import (
     ClosedLoop,
     Constant,
@@ -18,7 +19,7 @@ from maglab.sim import (
     simulate,
 )
 from maglab.sim.integrate import rk4_inplace, rk4_sample
-from maglab.sim.kernels import plant_kind, plant_theta, python_rhs, rhs
+from maglab.sim.kernels import plant_kind, plant_theta, python_rhs
 from simhelpers import PassThroughEstimator, StateFeedback
 
 
@@ -59,7 +60,8 @@ def test_compiled_kernels_match_plant_f(name, options):
             op.x.size)
         u = op.u * (1 + 0.2 * rng.standard_normal(op.u.size))
         a, b = np.empty_like(x), np.empty_like(x)
-        rhs(kind, x, u, 0.3, theta, a)
+        evaluate(kind, theta, x, u, a, np.zeros((0, 0)))
+        a[plant.position_index + 1] += 0.3
         slow(x, u, 0.3, b)
         np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
 

@@ -14,7 +14,7 @@ import numpy as np
 from numba import njit
 from scipy.integrate import solve_ivp
 
-from maglab.sim.kernels import rhs
+from maglab.plants.compiled import evaluate
 
 __all__ = ["rk4_sample", "rk4_inplace", "adaptive_sample"]
 
@@ -43,8 +43,9 @@ def rk4_sample(f, x, u, dv, Ts, substeps, ip, iv, lo, hi):
 
 @njit(cache=True)
 def rk4_inplace(kind, theta, x, u, dv, Ts, substeps, ip, iv, lo, hi, work):
-    """Compiled, allocation-free RK4 over one sample: ``x`` is advanced in place, ``work`` is
-    a ``(5, n)`` scratch array; returns the contact flag."""
+    """Compiled RK4 over one sample: ``x`` is advanced in place, ``work`` is a ``(5, n)``
+    scratch array, ``dv`` is added to the velocity derivative (row ``iv``); returns the contact
+    flag."""
     h = Ts / substeps
     n = x.size
     k1 = work[0]
@@ -52,18 +53,23 @@ def rk4_inplace(kind, theta, x, u, dv, Ts, substeps, ip, iv, lo, hi, work):
     k3 = work[2]
     k4 = work[3]
     tmp = work[4]
+    none = np.zeros((0, 0))
     contact = 0
     for _ in range(substeps):
-        rhs(kind, x, u, dv, theta, k1)
+        evaluate(kind, theta, x, u, k1, none)
+        k1[iv] += dv
         for i in range(n):
             tmp[i] = x[i] + 0.5 * h * k1[i]
-        rhs(kind, tmp, u, dv, theta, k2)
+        evaluate(kind, theta, tmp, u, k2, none)
+        k2[iv] += dv
         for i in range(n):
             tmp[i] = x[i] + 0.5 * h * k2[i]
-        rhs(kind, tmp, u, dv, theta, k3)
+        evaluate(kind, theta, tmp, u, k3, none)
+        k3[iv] += dv
         for i in range(n):
             tmp[i] = x[i] + h * k3[i]
-        rhs(kind, tmp, u, dv, theta, k4)
+        evaluate(kind, theta, tmp, u, k4, none)
+        k4[iv] += dv
         for i in range(n):
             x[i] += (h / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
         contact = 0
