@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from maglab.errors import InfeasibleOperatingPoint
+from maglab.errors import InfeasibleOperatingPoint, ParameterError
 from maglab.linear import (
     analyze,
     equilibrium,
@@ -171,3 +171,27 @@ def test_outside_current_range_is_infeasible():
     weak = AghPlant(dataclasses.replace(AghParams(), u_max=0.5))
     with pytest.raises(InfeasibleOperatingPoint, match=r"feasible x1 in \[0, "):
         equilibrium(weak, x1=0.025)
+
+
+def test_figs33_34_slower_current_decay_option():
+    """Seed 000 Figs 3.3-3.4: the current rises with a shorter time constant than it falls;
+    ``T_fall`` models it (default None: the thesis's single T of eq. 3.9)."""
+    import dataclasses
+
+    from maglab.plants import AghPlant
+    from maglab.plants.compiled import f as compiled_f
+    from maglab.plants.compiled import jac as compiled_jac
+    from maglab.plants.compiled import kernel_spec
+
+    slow = AghPlant(dataclasses.replace(AghParams(), T_fall=12e-3))
+    x = np.array([0.015, 0.0, 0.5])
+    rising, falling = slow.f(x, [3.0])[2], slow.f(x, [0.5])[2]
+    assert rising == pytest.approx((-0.5 + 0.2375 * 3.2077) / 6.83e-3)
+    assert falling == pytest.approx((-0.5 + 0.2375 * 0.7077) / 12e-3)
+    kind, theta = kernel_spec(slow)
+    for u in (0.5, 3.0):
+        np.testing.assert_allclose(compiled_f(kind, theta, x, np.array([u])), slow.f(x, [u]))
+        np.testing.assert_allclose(compiled_jac(kind, theta, x, np.array([u])),
+                                   slow.jacobians(x, [u])[0])
+    with pytest.raises(ParameterError, match="T_fall"):
+        dataclasses.replace(AghParams(), T_fall=-1.0)

@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from maglab.errors import InfeasibleOperatingPoint
+from maglab.errors import InfeasibleOperatingPoint, ParameterError
 from maglab.plants.base import Signal, as_state_input, check_params, position_target
 from maglab.plants.sensors import PolynomialPositionSensor
 
@@ -87,6 +87,10 @@ class AghParams:
         Largest control voltage [V] (the D/A range, 10 V).
     x_max : float
         Largest distance of the ball below the coil [m] (25 mm).
+    T_fall : float | None
+        Time constant [s] while the current falls, when it differs from ``T`` (seed 000 Figs
+        3.3-3.4: the current loop raises the current faster than it lowers it); ``None`` (the
+        thesis's model, eq. 3.9) uses ``T`` both ways.
     """
 
     m: float = 0.055
@@ -100,6 +104,7 @@ class AghParams:
     g: float = 9.81
     u_max: float = 10.0
     x_max: float = 0.025
+    T_fall: float | None = None
 
     def __post_init__(self) -> None:
         check_params(
@@ -107,6 +112,15 @@ class AghParams:
             positive=("m", "T", "k", "L0", "Lc", "a", "b", "g", "u_max", "x_max"),
             nonnegative=("uc",),
         )
+        if self.T_fall is not None and not (math.isfinite(self.T_fall) and self.T_fall > 0):
+            raise ParameterError(f"AghParams.T_fall must be None or > 0, got {self.T_fall!r}")
+
+    def time_constant(self, x3, u):
+        """Current-loop time constant [s]: ``T``, or ``T_fall`` while the current falls."""
+        if self.T_fall is None:
+            return np.full_like(np.asarray(x3, dtype=float), self.T)
+        falling = self.k * (np.asarray(u, dtype=float) + self.uc) < np.asarray(x3, dtype=float)
+        return np.where(falling, self.T_fall, self.T)
 
     def inductance(self, x):
         """``L(x) = L0 + Lc / (a x + b)`` [H], Table 4.1."""
@@ -165,7 +179,7 @@ class AghPlant:
         p = self.params
         x1, x2, x3 = x[..., 0], x[..., 1], x[..., 2]
         acc = p.g + p.dinductance(x1) * x3**2 / (2.0 * p.m)
-        di = (-x3 + p.k * (u[..., 0] + p.uc)) / p.T
+        di = (-x3 + p.k * (u[..., 0] + p.uc)) / p.time_constant(x3, u[..., 0])
         return np.stack([x2, acc, di], axis=-1)
 
     def h(self, x, u):
@@ -181,9 +195,10 @@ class AghPlant:
         A[..., 0, 1] = 1.0
         A[..., 1, 0] = p.d2inductance(x1) * x3**2 / (2.0 * p.m)
         A[..., 1, 2] = p.dinductance(x1) * x3 / p.m
-        A[..., 2, 2] = -1.0 / p.T
+        T = p.time_constant(x3, u[..., 0])
+        A[..., 2, 2] = -1.0 / T
         B = np.zeros(x.shape + (1,))
-        B[..., 2, 0] = p.k / p.T
+        B[..., 2, 0] = p.k / T
         return A, B
 
     def output_jacobians(self, x, u):

@@ -161,8 +161,8 @@ def check_params(obj, *, positive=(), nonnegative=(), finite=()) -> None:
     owner = type(obj).__name__
     for fld in fields(obj):
         value = getattr(obj, fld.name)
-        if isinstance(value, tuple | str | bool):
-            continue
+        if value is None or isinstance(value, tuple | str | bool):
+            continue  # optional or non-numeric fields are checked by their owner
         if fld.name in positive:
             check_positive(owner, fld.name, value)
         elif fld.name in nonnegative:

@@ -44,7 +44,8 @@ def kernel_spec(plant) -> tuple[int, np.ndarray] | None:
     if cls is MannaPlant:
         return MANNA, np.array([p.R, p.L, p.M, p.g], dtype=float)
     if cls is AghPlant:
-        return AGH, np.array([p.m, p.T, p.k, p.uc, p.Lc, p.a, p.b, p.g], dtype=float)
+        T_fall = p.T if p.T_fall is None else p.T_fall
+        return AGH, np.array([p.m, p.T, p.k, p.uc, p.Lc, p.a, p.b, p.g, T_fall], dtype=float)
     return None
 
 
@@ -126,6 +127,8 @@ def _manna(th, x, u, out, A):
 @njit(cache=True)
 def _agh(th, x, u, out, A):
     m, T, k, uc, Lc, a, b, g = th[0], th[1], th[2], th[3], th[4], th[5], th[6], th[7]
+    if k * (u[0] + uc) < x[2]:  # the current falls: the slower time constant (Figs 3.3-3.4)
+        T = th[8]
     den = a * x[0] + b
     dL = -Lc * a / (den * den)
     if out.size > 0:  # seed 000 eqs (3.7)-(3.9)

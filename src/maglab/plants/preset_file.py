@@ -209,7 +209,10 @@ def write_preset_file(
     }
     if opts:
         doc["options"] = dict(opts)
-    doc["parameters"] = {n: float(getattr(params, n)) for n in names}
+    # optional parameters left at None (e.g. AghParams.T_fall) are omitted: they read back as
+    # their default
+    doc["parameters"] = {n: float(getattr(params, n)) for n in names
+                         if getattr(params, n) is not None}
     unc: dict = {}
     if level is not None:
         unc["level"] = float(level)
