@@ -1,5 +1,5 @@
 # maglab: the two commands of the README.
-#   make run   - the main job on the embedded default (analysis of the inteco rig at 10 mm)
+#   make run   - the main job: the controller comparison on the inteco-rig preset (out/)
 #   make test  - lint and the test suite
 PYTHON ?= python3.11
 VENV   := .venv
@@ -17,7 +17,7 @@ $(STAMP): pyproject.toml | $(BIN)/python
 	touch $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/maglab analyze inteco --at 10mm --Ts 1ms --out out
+	$(BIN)/maglab compare --out out
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

@@ -20,9 +20,49 @@ STUDIES = {
     # seed 001 section 8.1 and the rig's runs (data README)
     "controllers": ("pid-antiwindup,pid-scheduled,lqr-tracking,lqi,mpc", "kf",
                     "stairs,updown,sine-fast,sine-slow"),
-    # seed 001 section 8.2: estimators under LQR tracking on the slow sine
-    "estimators": ("lqr-tracking", "none,low-pass,luenberger,kf,ekf", "sine-smooth"),
+    # seed 001 section 8.2: estimators under LQR tracking on the slow sine; its "no filter"
+    # case is the raw measurements with the velocity by difference (maglab's "diff")
+    "estimators": ("lqr-tracking", "diff,low-pass,luenberger,kf,ekf", "sine-smooth"),
 }
+
+
+def _analysis_figures(results, out) -> list[tuple[str, str]]:
+    """The plant analysis of the first run's plant (levitation region, eigenvalues versus
+    operating point, pole map) as extra report figures."""
+    from pathlib import Path
+
+    import numpy as np
+
+    from maglab.experiments.plots import (
+        plot_eigenvalues_vs_position,
+        plot_levitation_region,
+        plot_pole_map,
+    )
+    from maglab.experiments.runner import build_plant
+    from maglab.linear import equilibrium, levitation_region, linearize, sweep_operating_points
+    from maglab.plants import Levitator
+
+    plant = build_plant(results[0].scenario)
+    if not isinstance(plant, Levitator):
+        return []
+    out = Path(out)
+    region = levitation_region(plant)
+    Ts = results[0].trajectory.Ts
+    sweep = sweep_operating_points(plant, np.linspace(region.z_min, region.z_max, 120), Ts=Ts)
+    from maglab.experiments.designs import recipe_for
+
+    model = linearize(plant, equilibrium(plant, position=recipe_for(plant).position))
+    return [
+        ("levitation region", str(plot_levitation_region(
+            region, out / f"{plant.name}-levitation-region.png",
+            title=f"{plant.name}: levitation region"))),
+        ("eigenvalues versus operating point", str(plot_eigenvalues_vs_position(
+            sweep, out / f"{plant.name}-eigenvalues-vs-position.png",
+            title=f"{plant.name}: eigenvalues versus operating point"))),
+        ("open-loop poles", str(plot_pole_map(model, out / f"{plant.name}-pole-map.png",
+                                              discrete_model=model.discretize(Ts),
+                                              title=f"{plant.name}: open-loop poles"))),
+    ]
 
 
 def _split(text: str) -> list[str]:
@@ -97,7 +137,8 @@ def register(app: typer.Typer, console) -> None:
         if out is not None:
             from maglab.experiments.report import write_compare_report
 
-            report = write_compare_report(results, out, title=f"maglab compare ({study})")
+            report = write_compare_report(results, out, title=f"maglab compare ({study})",
+                                          extra_figures=_analysis_figures(results, out))
             files = [str(report["html"])] + [str(f) for f in report["figures"]]
         if as_json:
             print(dump_json({"rows": rows, "files": files}))

@@ -18,7 +18,8 @@ app = typer.Typer(
     no_args_is_help=True,
     pretty_exceptions_enable=False,
 )
-console = Console()
+# tables stay readable when piped or logged (rich would otherwise assume 80 columns)
+console = Console(width=None if sys.stdout.isatty() else 160)
 
 
 def _register_commands() -> None:

@@ -15,8 +15,10 @@ __all__ = ["register", "designs_from_log_name"]
 
 _CONTROLLERS = {"pid_anti_windup": "pid-antiwindup", "pid_gain_scheduling": "pid-scheduled",
                 "lqr_tracking": "lqr-tracking", "lqi": "lqi", "mpc": "mpc"}
+# the rig's "no_filter" runs used the raw position and current with the rig's own numerical
+# derivative for the velocity: maglab's "diff" estimator
 _ESTIMATORS = {"kf": "kf", "ekf": "ekf", "low_pass": "low-pass", "lo": "luenberger",
-               "no_filter": "none"}
+               "no_filter": "diff"}
 
 
 def designs_from_log_name(path) -> tuple[str | None, str | None]:
@@ -65,7 +67,8 @@ def register(app: typer.Typer, console) -> None:
         if out is not None:
             from maglab.experiments.report import write_replay_report
 
-            report = write_replay_report([r for *_, r in results], out)
+            report = write_replay_report([r for *_, r in results], out,
+                                         labels=[f"{c} + {e}" for _, c, e, _ in results])
             files = [str(report["html"])] + [str(f) for f in report["figures"]]
         rows = [{"log": log, "controller": c, "estimator": e, "status": r.trajectory.status,
                  "rms_position_deviation": r.rms_position_deviation,

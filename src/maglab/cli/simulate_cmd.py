@@ -111,8 +111,6 @@ def register(app: typer.Typer, console) -> None:
 
 
 def _plots(result, outdir: Path, stem: str) -> list[str]:
-    try:
-        from maglab.experiments.plots import plot_time_responses
-    except ImportError:  # the report module is optional until it lands
-        return []
+    from maglab.experiments.plots import plot_time_responses
+
     return [str(plot_time_responses([result], outdir / f"{stem}.png"))]

@@ -1,9 +1,47 @@
-"""Experiments, comparisons and reports. For now: the analysis plots (matplotlib, Agg)."""
+"""Experiments: standard designs, scenarios and runs, replays of real logs, comparisons,
+plots and reports (matplotlib with the Agg backend, imported only when plotting)."""
 
+from maglab.experiments.designs import (
+    CONTROLLER_NAMES,
+    ESTIMATOR_NAMES,
+    design_controller,
+    design_estimator,
+    recipe_for,
+)
 from maglab.experiments.plots import (
+    plot_bode,
+    plot_closed_loop_poles,
     plot_eigenvalues_vs_position,
     plot_levitation_region,
     plot_pole_map,
+    plot_replay,
+    plot_root_locus,
+    plot_time_responses,
 )
+from maglab.experiments.replay import ReplayResult, replay
+from maglab.experiments.report import write_compare_report, write_replay_report
+from maglab.experiments.runner import RunResult, Scenario, load_scenario, run
 
-__all__ = ["plot_eigenvalues_vs_position", "plot_levitation_region", "plot_pole_map"]
+__all__ = [
+    "CONTROLLER_NAMES",
+    "ESTIMATOR_NAMES",
+    "ReplayResult",
+    "RunResult",
+    "Scenario",
+    "design_controller",
+    "design_estimator",
+    "load_scenario",
+    "plot_bode",
+    "plot_closed_loop_poles",
+    "plot_eigenvalues_vs_position",
+    "plot_levitation_region",
+    "plot_pole_map",
+    "plot_replay",
+    "plot_root_locus",
+    "plot_time_responses",
+    "recipe_for",
+    "replay",
+    "run",
+    "write_compare_report",
+    "write_replay_report",
+]

@@ -1,8 +1,9 @@
 """Performance metrics of a closed-loop run (SI units).
 
 Errors are ``e = r - z`` at the samples. Step metrics (overshoot, rise and settling time) are
-taken on the last reference change (the last step of a staircase, the step of ``step``); for
-references without a step they are ``nan``.
+taken on the last reference change when the reference is then held for at least 0.5 s (the
+last step of a staircase, the step of ``step``); for smooth or fast-stepped references (sines)
+they are ``nan``.
 """
 
 from __future__ import annotations
@@ -12,9 +13,14 @@ import numpy as np
 __all__ = ["tracking_metrics"]
 
 
-def _last_step(r: np.ndarray) -> int | None:
+def _last_step(t: np.ndarray, r: np.ndarray, *, hold: float = 0.5) -> int | None:
+    """Index of the last reference step when the reference is then held for ``hold`` [s] to
+    the end (a staircase or a step); ``None`` for smooth or fast-stepped references."""
     changes = np.flatnonzero(np.abs(np.diff(r)) > 1e-12)
-    return None if changes.size == 0 else int(changes[-1] + 1)
+    if changes.size == 0:
+        return None
+    k = int(changes[-1] + 1)
+    return k if t[-1] - t[k] >= hold else None
 
 
 def tracking_metrics(t, position, reference, u, *, u_min=None, u_max=None, settle_band=0.02,
@@ -55,7 +61,7 @@ def tracking_metrics(t, position, reference, u, *, u_min=None, u_max=None, settl
     if u_min is not None and u_max is not None:
         sat = (u <= np.asarray(u_min) + 1e-12) | (u >= np.asarray(u_max) - 1e-12)
         out["saturation_fraction"] = float(np.mean(np.any(sat, axis=1)))
-    k = _last_step(r)
+    k = _last_step(t, r)
     nan = float("nan")
     if k is None:
         out.update(overshoot=nan, rise_time=nan, settling_time=nan)
