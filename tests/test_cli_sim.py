@@ -6,7 +6,7 @@ from pathlib import Path
 import pytest
 
 from maglab.cli import main
-from shared_paths import DATA
+from shared_paths import DATA, needs_data
 
 
 def run(capsys, *args):
@@ -106,3 +106,23 @@ def test_platen_refuses_single_input_designs(capsys):
     code, _, err = run(capsys, "simulate", "--plant", "platen", "--controller", "pid",
                        "--estimator", "none", "--reference", "60mm")
     assert code == 2 and "not available for the platen" in err
+
+
+def test_compare_writes_the_report(capsys, tmp_path):
+    code, out, err = run(capsys, "compare", "--controllers", "lqr-tracking,lqi", "--references",
+                         "updown", "--duration", "4s", "--out", str(tmp_path), "--json")
+    assert code == 0, err
+    files = json.loads(out)["files"]
+    html = tmp_path / "report.html"
+    assert str(html) in files and html.stat().st_size > 50_000
+    text = html.read_text()
+    assert "data:image/png;base64" in text and "lqi" in text and "levitation region" in text
+
+
+@needs_data
+def test_replay_writes_its_report(capsys, tmp_path):
+    log = DATA / "closed-loop" / "sinusoidal_slow" / "lqr_tracking-kf.mat"
+    code, out, err = run(capsys, "replay", str(log), "--out", str(tmp_path), "--json")
+    assert code == 0, err
+    assert (tmp_path / "report.html").exists() or any(f.endswith(".html")
+                                                      for f in json.loads(out)["files"])

@@ -82,6 +82,8 @@ def register(app: typer.Typer, console) -> None:
         references: Annotated[str | None, typer.Option(help="Comma-separated names.")] = None,
         noise: Annotated[str, typer.Option(help="Sensor noise: on or off.")] = "on",
         seed: Annotated[int, typer.Option(help="Random seed.")] = 1,
+        duration: Annotated[str | None, typer.Option(
+            help="Shorten every run, e.g. 5s (default: each reference's own).")] = None,
         as_json: Annotated[bool, typer.Option("--json", help="JSON rows on stdout.")] = False,
         out: Annotated[str | None, typer.Option(help="Directory for plots and report.")] = None,
     ) -> None:
@@ -100,8 +102,12 @@ def register(app: typer.Typer, console) -> None:
         plant_specs = [None] if plant_file else _split(plants)
         position = length(at, name="--at") if at else None
         noisy = on_off(noise, name="--noise")
+        from maglab.units import parse_quantity
+
+        seconds = parse_quantity(duration, "time", name="--duration") if duration else None
         scenarios = [Scenario(plant=p or "inteco-rig", plant_file=plant_file, position=position,
-                              controller=c, estimator=e, reference=r, noise=noisy, seed=seed)
+                              controller=c, estimator=e, reference=r, noise=noisy, seed=seed,
+                              duration=seconds)
                      for p in plant_specs for r in ref_names for c in ctrl_names
                      for e in est_names]
         # check every name (and design) before the long part, so that a typo costs nothing
