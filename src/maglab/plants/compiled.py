@@ -20,6 +20,7 @@ import math
 import numpy as np
 from numba import njit
 
+import maglab._numba_cache  # noqa: F401  (before any @njit(cache=True): the cache folder)
 from maglab.plants.agh import AghPlant
 from maglab.plants.inteco import IntecoPlant
 from maglab.plants.manna import MannaPlant

@@ -1,0 +1,41 @@
+"""Where numba caches maglab's compiled kernels: a folder named after their sources.
+
+numba's on-disk cache checks only the source file of each compiled function, not the files of
+the functions it calls; after an edit of a callee (the plant kernels, say) a caller could load
+stale machine code. The cache folder is therefore keyed by a hash of every module with compiled
+code, so a change anywhere starts a fresh cache. ``NUMBA_CACHE_DIR`` set by the user wins.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from pathlib import Path
+
+__all__ = ["configure"]
+
+_MODULES = ("plants/compiled.py", "sim/integrate.py", "sim/compiled_loop.py", "sim/batch.py",
+            "estimation/_compiled.py")
+
+
+def configure() -> None:
+    """Point numba's cache at ``~/.cache/maglab/numba-<hash>`` unless the user chose one."""
+    import numba
+
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return
+    root = Path(__file__).resolve().parent
+    digest = hashlib.sha256()
+    for rel in _MODULES:
+        path = root / rel
+        digest.update(path.read_bytes() if path.exists() else rel.encode())
+    base = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "maglab"
+    folder = base / f"numba-{digest.hexdigest()[:16]}"
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError:  # read-only home: keep numba's default (next to the sources)
+        return
+    numba.config.CACHE_DIR = str(folder)
+
+
+configure()
