@@ -240,10 +240,10 @@ def _run_python(plant, loop, x, est_x0, op0, refs, dvs, dus, rng, Ts, method, co
     meas_buf: deque = deque()
     cmd_buf: deque = deque([op0.u.copy()] * loop.control_delay)
     u_prev = op0.u.copy()
+    n_solves = len(getattr(ctrl, "solve_times", []))
     T, X, Y, U = np.empty(steps), np.empty((steps, n)), np.empty((steps, p)), np.empty((steps, m))
     XH = np.empty((steps, n)) if est is not None else None
     events: list[Event] = []
-    solve_times: list[float] = []
     contact, since, status, k_end = 0, 0, "ok", steps
     for k in range(steps):
         t = k * Ts
@@ -257,9 +257,6 @@ def _run_python(plant, loop, x, est_x0, op0, refs, dvs, dus, rng, Ts, method, co
             XH[k] = x_hat
         measurement = (x if src == 0 else x_hat if src == 1 else y_used)[ctrl_idx]
         u_cmd = actuator.apply(ctrl.step(measurement, r))
-        info = getattr(ctrl, "last_info", None)
-        if isinstance(info, dict) and "solve_time" in info:
-            solve_times.append(float(info["solve_time"]))
         cmd_buf.append(u_cmd)
         u_applied = cmd_buf.popleft()
         T[k], X[k], Y[k], U[k] = t, x, y, u_applied
@@ -289,6 +286,8 @@ def _run_python(plant, loop, x, est_x0, op0, refs, dvs, dus, rng, Ts, method, co
             k_end = k + 1
             break
     XH = None if XH is None else XH[:k_end]
+    # controllers that time their own steps (MPC: the whole step, QP included)
+    solve_times = [float(s) for s in getattr(ctrl, "solve_times", [])[n_solves:]]
     return (T[:k_end], X[:k_end], Y[:k_end], XH, U[:k_end], refs[:k_end], events, status,
             contact, solve_times)
 
