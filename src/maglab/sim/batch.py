@@ -21,7 +21,7 @@ from maglab.errors import ParameterError
 from maglab.linear import equilibrium
 from maglab.sim.actuators import default_actuator
 from maglab.sim.compiled_loop import run_loop
-from maglab.sim.engine import ClosedLoop, _compiled_ready, _sampled
+from maglab.sim.engine import ClosedLoop, _compiled_ready, _sampled_signals
 from maglab.sim.kernels import mechanics, plant_kind, plant_theta
 from maglab.sim.metrics import tracking_metrics
 
@@ -147,15 +147,8 @@ def simulate_batch(plant, loop: ClosedLoop, reference, *, duration: float | None
         x0s = np.array(x0, dtype=float)
         if x0s.shape != (N, n):
             raise ParameterError(f"simulate_batch: x0 must have shape (N, {n}), got {x0s.shape}")
+    refs, dvs, dus = _sampled_signals(loop, reference, steps, Ts, mass, m)
     times = np.arange(steps) * Ts
-    refs = _sampled(reference, times, "reference")
-    dvs, dus = np.zeros(steps), np.zeros((steps, m))
-    for d in loop.disturbances:
-        values = _sampled(d.signal, times, "disturbance")
-        if d.kind == "force":
-            dvs += values / mass
-        else:
-            dus[:, d.index] += values
     sensors = loop.sensors
     stds = np.array([s.noise_std for s in sensors.outputs]) if sensors is not None else np.zeros(p)
     noises = np.zeros((N, steps, p))

@@ -130,15 +130,7 @@ def simulate(plant, loop: ClosedLoop, reference, *, duration: float | None = Non
     use_compiled = method == "rk4" and plant_kind(plant) is not None
     loss_steps = max(1, int(round(loss_time / Ts)))
     est_x0 = np.array(op0.x if estimator_x0 is None else estimator_x0, dtype=float)
-    times = np.arange(steps) * Ts
-    refs = _sampled(reference, times, "reference")
-    dvs, dus = np.zeros(steps), np.zeros((steps, m))
-    for d in loop.disturbances:
-        values = _sampled(d.signal, times, "disturbance")
-        if d.kind == "force":
-            dvs += values / mass
-        else:
-            dus[:, d.index] += values
+    refs, dvs, dus = _sampled_signals(loop, reference, steps, Ts, mass, m)
     whole = _compiled_ready(plant, loop) if use_compiled else None
     if engine == "compiled" and whole is None:
         raise ParameterError(
@@ -207,6 +199,21 @@ def _routing(plant, loop):
     if est is not None and all(n in states for n in names):
         return est_idx, 1, indices(names, states, "controller")
     return est_idx, 2, indices(names, outs, "controller")
+
+
+def _sampled_signals(loop, reference, steps: int, Ts: float, mass: float, m: int):
+    """``(r, dv, du)`` at every sample: the reference [m], the disturbance acceleration
+    [m/s^2] and the input disturbances ``(steps, m)``."""
+    times = np.arange(steps) * Ts
+    refs = _sampled(reference, times, "reference")
+    dvs, dus = np.zeros(steps), np.zeros((steps, m))
+    for d in loop.disturbances:
+        values = _sampled(d.signal, times, "disturbance")
+        if d.kind == "force":
+            dvs += values / mass
+        else:
+            dus[:, d.index] += values
+    return refs, dvs, dus
 
 
 def _sampled(fun, times: np.ndarray, what: str) -> np.ndarray:
