@@ -126,3 +126,16 @@ def test_replay_writes_its_report(capsys, tmp_path):
     assert code == 0, err
     assert (tmp_path / "report.html").exists() or any(f.endswith(".html")
                                                       for f in json.loads(out)["files"])
+
+
+def test_simulate_loads_a_saved_design(capsys, tmp_path):
+    path = tmp_path / "lqi.toml"
+    code, _, err = run(capsys, "design", "lqi", "inteco-rig", "--at", "10mm", "--Ts", "1ms",
+                       "--Q", "25000,0,0.16", "--R", "0.5", "--integral-weight", "1e7",
+                       "--save", str(path))
+    assert code == 0, err
+    code, out, err = run(capsys, "simulate", "--controller", str(path), "--reference",
+                         "updown", "--duration", "4s", "--json")
+    assert code == 0, err
+    data = json.loads(out)
+    assert data["status"] == "ok" and data["metrics"]["rms_error"] < 1e-3
