@@ -71,7 +71,11 @@ def test_identify_all_command(capsys, tmp_path):
                 "inductance_final", "force", "levitation", "force_law", "noise", "sensor",
                 "files", "preset_file"):
         assert key in data, key
-    assert data["parameters"]["az"] == pytest.approx(157.38, rel=1e-3)
+    # procedure 6 gives az = 157.38 1/m; procedure 8 (on by default with the closed-loop logs)
+    # refines it to 163.65 (docs/validation.md)
+    assert data["levitation"]["az"] == pytest.approx(157.38, rel=1e-3)
+    assert "greybox" in data
+    assert data["parameters"]["az"] == pytest.approx(163.65, rel=2e-3)
     assert data["force_law"]["verdict"] == 2.0
     assert load_plant_file(out).params.az == pytest.approx(data["parameters"]["az"])
 

@@ -154,7 +154,7 @@ def register(app: typer.Typer, console) -> None:
             t.add_column(col)
         for h in METRIC_HEADERS:
             t.add_column(h, justify="right")
-        t.add_column("rig RMS* [mm]", justify="right")
+        t.add_column(r"rig RMS* \[mm]", justify="right")
         for row in rows:
             rig = row["rig_rms_error"]
             t.add_row(row["plant"], row["reference"], row["controller"], row["estimator"],

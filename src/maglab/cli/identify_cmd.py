@@ -2,8 +2,11 @@
 
 ``maglab identify all DIR --out my-rig.toml`` runs every procedure on an Inteco data directory
 (``shared/data/inteco-mls/identification``) and writes a preset file that the other commands
-accept with ``--plant-file``. One sub-command per procedure prints its values with standard
-errors and confidence intervals (``--json`` for machine-readable output, ``--plot`` for a PNG).
+accept with ``--plant-file`` (``--greybox`` refines it with procedure 8 on the closed-loop logs).
+One sub-command per procedure prints its values with standard errors and confidence intervals
+(``--json`` for machine-readable output, ``--plot`` for a PNG). ``maglab identify greybox`` is
+procedure 8 alone; ``maglab identify validate`` replays the rig's closed-loop logs with an
+identified preset and with Table 5 and tabulates the sim-versus-rig deviations.
 """
 
 from __future__ import annotations
@@ -60,9 +63,56 @@ def _base(mass: float | None):
     return RIG_BASE if mass is None else replace(RIG_BASE, m=mass)
 
 
+def _replace_plots(report, extra):
+    from dataclasses import replace
+
+    return replace(report, plots=tuple(report.plots) + (str(extra),))
+
+
+def _design_plant(text: str, start):
+    """``--design``: a preset name, a preset file, ``start`` or ``candidate``."""
+    if text == "candidate":
+        return "candidate"
+    if text == "start":
+        return start
+    if text.endswith(".toml"):
+        from maglab.plants.preset_file import load_plant_file
+
+        return load_plant_file(text)
+    from maglab.cli.common import load_plant
+
+    return load_plant(text)
+
+
+def _names(text: str | None) -> tuple[str, ...] | None:
+    if text is None:
+        return None
+    out = tuple(x.strip() for x in text.split(",") if x.strip())
+    if not out:
+        raise ParameterError(f"expected a comma-separated list of names, got {text!r}")
+    return out
+
+
+def _runs(paths: list[Path]):
+    """Log files as given (designs from their names); directories: the LQR-tracking and LQI
+    Kalman-filter logs outside step/."""
+    from maglab.errors import DataFormatError
+    from maglab.ident import load_run, rig_runs
+
+    runs = []
+    for p in paths:
+        if p.is_dir():
+            runs += list(rig_runs(p / "closed-loop" if (p / "closed-loop").is_dir() else p))
+        elif p.is_file():
+            runs.append(load_run(p))
+        else:
+            raise DataFormatError(f"{p}: no such log file or directory")
+    return runs
+
+
 def register(app: typer.Typer, console: Console) -> None:
     ident = typer.Typer(name="identify", no_args_is_help=True,
-                        help="Identify a rig from measured data (seed procedures 1-7).")
+                        help="Identify a rig from measured data (procedures 1-8); validate it.")
     app.add_typer(ident, name="identify")
 
     @ident.command("all")
@@ -78,15 +128,39 @@ def register(app: typer.Typer, console: Console) -> None:
         pwm_file: Annotated[Path | None, typer.Option(
             "--pwm-file", help="CSV with columns U, V (default: the authors' points).")] = None,
         model: Annotated[str, typer.Option(help="Preset model: reduced or full.")] = "reduced",
+        greybox: Annotated[bool | None, typer.Option(
+            "--greybox/--no-greybox",
+            help="Refine az, Lz, L0 by procedure 8 (grey-box output error on the closed-loop "
+                 "LQR-tracking and LQI logs, first 5 s); default: on when the closed-loop "
+                 "logs are there.")] = None,
         as_json: Annotated[bool, _JSON] = False,
     ) -> None:
-        """Run procedures 1-6 on DIRECTORY and write the identified preset file."""
+        """Run procedures 1-6 on DIRECTORY (and 8 with --greybox) and write the identified
+        preset file."""
         from maglab.ident import identify_inteco
 
         report = identify_inteco(directory, closed_loop=closed_loop, base=_base(_mass(mass)),
                                  pwm_file=pwm_file, plots=plots)
-        path = report.write_preset(out, name=name, model=model)
+        gb = None
+        cl = closed_loop if closed_loop is not None else Path(directory).parent / "closed-loop"
+        if greybox is None:  # procedure 8 makes the better preset (docs/validation.md)
+            greybox = cl.is_dir()
+        if greybox:
+            from maglab.ident import fit_rig_greybox, with_greybox, write_greybox_preset
+
+            gb = fit_rig_greybox(cl, report.params, model=model)
+            path = write_greybox_preset(report, gb, out, name=name, model=model)
+            if plots is not None:
+                from maglab.ident.greybox import plot_greybox
+
+                f = plot_greybox(gb, Path(plots) / "8-greybox.png")
+                report = _replace_plots(report, f)
+            report = with_greybox(report, gb)
+        else:
+            path = report.write_preset(out, name=name, model=model)
         result = {**report.as_dict(), "preset_file": str(path)}
+        if gb is not None:
+            result["greybox"] = gb.as_dict()
         if as_json:
             print(dump_json(result))
             return
@@ -111,6 +185,11 @@ def register(app: typer.Typer, console: Console) -> None:
             console.print(f"force-law factor of eq. (37): kappa = {fl.kappa:.3g} "
                           f"[{fl.kappa_ci[0]:.3g}, {fl.kappa_ci[1]:.3g}], closer to "
                           f"{fl.verdict:g}")
+        if gb is not None:
+            console.print(escape(
+                f"procedure 8 (grey box, {len(gb.runs)} closed-loop logs): "
+                + ", ".join(f"{n} {gb.start[n]:.6g} -> {gb[n]:.6g}" for n in gb.names)
+                + f"; index {gb.index_start:.4g} -> {gb.index:.4g} s"))
         for f in report.plots:
             console.print(f"wrote {f}")
 
@@ -369,3 +448,180 @@ def register(app: typer.Typer, console: Console) -> None:
         _fit_table(console, "current loop, eqs (4.5)-(4.8)", rep.loop.fit)
         for f in rep.plots:
             console.print(f"wrote {f}")
+
+    @ident.command("greybox")
+    def greybox_command(
+        logs: Annotated[list[Path], typer.Argument(
+            help="Closed-loop logs (.mat), or folders: their lqr_tracking-kf and lqi-kf logs "
+                 "outside step/.")],
+        plant: Annotated[str, typer.Option(help="Starting model (preset).")] = "inteco-rig",
+        plant_file: Annotated[Path | None, typer.Option(
+            "--plant-file", help="Starting model (preset file, e.g. from identify all).")] =
+        None,
+        design: Annotated[str, typer.Option(
+            help="Model the logged controllers were designed on: a preset, a preset file, "
+                 "'start' or 'candidate' (redesign on every candidate).")] = "inteco-rig",
+        free: Annotated[str, typer.Option(help="Parameters to fit, comma-separated.")] =
+        "az,Lz,L0",
+        outputs: Annotated[str | None, typer.Option(
+            help="Outputs compared (default all: z,I1).")] = None,
+        t_start: Annotated[str, typer.Option("--t-start", help="Window start.")] = "0s",
+        t_stop: Annotated[str, typer.Option(
+            "--t-stop", help="Window end ('all': the whole of the shortest run).")] = "5s",
+        decimate: Annotated[int, typer.Option(help="Use every n-th sample.")] = 10,
+        max_nfev: Annotated[int, typer.Option("--max-nfev", help="Optimizer iterations.")] = 30,
+        bootstrap: Annotated[int, typer.Option(
+            help="Intervals from this many noisy re-simulations (0: from the Jacobian).")] = 0,
+        seed: Annotated[int, typer.Option(help="Seed of the bootstrap's noise.")] = 0,
+        out: Annotated[Path | None, typer.Option(help="Write the fitted preset file.")] = None,
+        plot: Annotated[Path | None, typer.Option(help="PNG file.")] = None,
+        as_json: Annotated[bool, _JSON] = False,
+    ) -> None:
+        """Procedure 8: grey-box output-error fit in closed loop (seed 000 eq. 4.1)."""
+        from maglab.cli.common import load_plant, period
+        from maglab.ident import fit_greybox
+        from maglab.units import parse_quantity
+
+        start = load_plant(None if plant_file else plant,
+                           plant_file=str(plant_file) if plant_file else None)
+        runs = _runs(list(logs))
+        t0 = parse_quantity(t_start, "time", name="--t-start")
+        t1 = None if t_stop == "all" else period(t_stop, name="--t-stop")
+        if bootstrap < 0:
+            raise ParameterError(f"--bootstrap must be >= 0, got {bootstrap}")
+        options = {"uncertainty": "bootstrap", "n_boot": bootstrap,
+                   "rng": np.random.default_rng(seed)} if bootstrap else {}
+        fit = fit_greybox(runs, start, free=_names(free), design=_design_plant(design, start),
+                          outputs=_names(outputs), t_start=t0, t_stop=t1, decimate=decimate,
+                          max_nfev=max_nfev, **options)
+        result = fit.as_dict()
+        if out is not None:
+            from maglab.plants.preset_file import (
+                read_preset_file,
+                write_preset_file,
+            )
+
+            stderr, interval, level, prov = {}, {}, fit.fit.level, {}
+            if plant_file is not None:
+                pf = read_preset_file(plant_file)
+                stderr, interval, prov = dict(pf.stderr), dict(pf.interval), dict(pf.provenance)
+                prov.pop("created", None)
+            stderr.update(fit.stderr)
+            interval.update(fit.intervals)
+            prov["greybox"] = fit.provenance()
+            prov["start"] = str(plant_file) if plant_file else plant
+            result["preset_file"] = str(write_preset_file(
+                out, fit.plant, name=out.stem, stderr=stderr, interval=interval, level=level,
+                provenance=prov, description="refined by maglab identify greybox (procedure 8)"))
+        if plot is not None:
+            from maglab.ident.greybox import plot_greybox
+
+            result["plot"] = str(plot_greybox(fit, plot))
+        if as_json:
+            print(dump_json(result))
+            return
+        _fit_table(console, f"grey-box output error, {len(fit.runs)} runs, window "
+                            f"{fit.window[0]:g}-{fit.window[1]:g} s ({fit.meta['uncertainty']})",
+                   fit.fit)
+        t = Table(title="RMS output error per run (start -> fitted)", title_justify="left")
+        for c in ("log", "design", *(f"{o}" for o in fit.outputs)):
+            t.add_column(c, justify="left" if c in ("log", "design") else "right")
+        for r in fit.runs:
+            cells = [f"{r.rms_start[o] * (1e3 if o == 'z' else 1):.4g} -> "
+                     f"{r.rms_fit[o] * (1e3 if o == 'z' else 1):.4g}" for o in fit.outputs]
+            t.add_row(escape(f"{Path(r.source).parent.name}/{Path(r.source).name}"),
+                      f"{r.controller} + {r.estimator}", *cells)
+        console.print(t)
+        console.print(f"index (eq. 4.1, weighted by the sensor noise): {fit.index_start:.5g} -> "
+                      f"{fit.index:.5g} s ({fit.improvement:.1%} lower); residual correlation "
+                      f"time {fit.tau:.3g} samples; {fit.evaluations} simulations in "
+                      f"{fit.wall_time:.1f} s (z in mm, I1 in A)")
+        for k in ("preset_file", "plot"):
+            if k in result:
+                console.print(f"wrote {result[k]}")
+
+    @ident.command("validate")
+    def validate_command(
+        paths: Annotated[list[Path], typer.Argument(
+            help="The data directory (with closed-loop/), a folder of logs, or log files.")],
+        plant_file: Annotated[Path | None, typer.Option(
+            "--plant-file", help="The identified preset (default: identify DIR/identification "
+                                 "now, procedures 1-6 and 8).")] = None,
+        against: Annotated[list[str] | None, typer.Option(
+            help="Model(s) to compare with: presets or preset files; repeat the option for "
+                 "several (default: inteco-rig, Table 5 as run).")] = None,
+        estimator: Annotated[str, typer.Option(help="Logs of this estimator (file names).")] =
+        "kf",
+        settle: Annotated[str, typer.Option(help="Start of the 'settled' deviation.")] = "1s",
+        seed: Annotated[int, typer.Option(help="Seed of the replays' sensor noise.")] = 1,
+        markdown: Annotated[bool, typer.Option(help="Print the markdown table.")] = False,
+        as_json: Annotated[bool, _JSON] = False,
+    ) -> None:
+        """Replay the closed-loop logs with the identified preset and with Table 5: RMS
+        sim-versus-rig position deviation per run and on average (issue 5 validation)."""
+        from maglab.cli.common import load_plant
+        from maglab.ident import validate
+        from maglab.units import parse_quantity
+
+        if plant_file is not None:
+            from maglab.plants.preset_file import load_plant_file
+
+            identified, label = load_plant_file(plant_file), plant_file.name
+        else:
+            identified, label = _identify_now(paths)
+        models = {label: identified}
+        for name in against or ["inteco-rig"]:
+            other = (load_plant(None, plant_file=name) if name.endswith(".toml")
+                     else load_plant(name))
+            key = "Table 5 (inteco-rig)" if name == "inteco-rig" else Path(name).name
+            if key in models:
+                raise ParameterError(f"--against {name}: compared twice")
+            models[key] = other
+        rep = validate(paths, models, estimator=estimator, seed=seed,
+                       settle=parse_quantity(settle, "time", name="--settle"))
+        if as_json:
+            print(dump_json(rep.as_dict()))
+            return
+        if markdown:
+            print(rep.to_markdown(), end="")
+            for f, why in _skipped_dirs(rep.skipped):
+                print(f"\nSkipped {f}: {why}")
+            return
+        t = Table(title=escape(f"RMS position deviation, sim vs rig [mm] (whole run / after "
+                               f"{rep.settle:g} s)"), title_justify="left")
+        for c in ("log", "design", "rig RMS error", *rep.labels):
+            t.add_column(escape(c), justify="left" if c in ("log", "design") else "right")
+        for r in rep.rows:
+            t.add_row(escape(f"{r.reference}/{Path(r.log).name}"),
+                      f"{r.controller} + {r.estimator}", f"{r.rig_rms_error * 1e3:.3f}",
+                      *(f"{r.deviation[k] * 1e3:.3f} / {r.settled[k] * 1e3:.3f}"
+                        for k in rep.labels))
+        avg, avs = rep.averages(), rep.averages(settled=True)
+        t.add_row("average", f"{len(rep.rows)} runs", "",
+                  *(f"{avg[k] * 1e3:.3f} / {avs[k] * 1e3:.3f}" for k in rep.labels))
+        console.print(t)
+        for f, why in _skipped_dirs(rep.skipped):
+            console.print(escape(f"skipped {f}: {why}"))
+
+
+def _skipped_dirs(skipped) -> list[tuple[str, str]]:
+    """One line per skipped folder."""
+    seen: dict[str, str] = {}
+    for f, why in skipped:
+        seen.setdefault(str(Path(f).parent), why)
+    return list(seen.items())
+
+
+def _identify_now(paths):
+    """Procedures 1-6 and 8 on ``paths[0]/identification`` (the data directory)."""
+    from maglab.ident import fit_rig_greybox, identify_inteco
+    from maglab.plants.inteco import IntecoPlant
+
+    root = Path(paths[0])
+    if len(paths) != 1 or not (root / "identification").is_dir() or not (
+            root / "closed-loop").is_dir():
+        raise ParameterError("give --plant-file, or the data directory (with identification/ "
+                             "and closed-loop/) to identify it now")
+    report = identify_inteco(root / "identification")
+    fit = fit_rig_greybox(root / "closed-loop", report.params)
+    return IntecoPlant(params=fit.params, name="identified"), "identified (1-6 + 8)"

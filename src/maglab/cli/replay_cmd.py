@@ -81,8 +81,8 @@ def register(app: typer.Typer, console) -> None:
             print(dump_json(payload))
             return
         t = Table(title=f"replay on {model.name}", title_justify="left")
-        for col in ("log", "design", "status", "dev z [mm]", "dev u", "rig RMS [mm]",
-                    "sim RMS [mm]"):
+        for col in ("log", "design", "status", r"dev z \[mm]", "dev u", r"rig RMS \[mm]",
+                    r"sim RMS \[mm]"):
             t.add_column(col, justify="left" if col in ("log", "design", "status") else "right")
         for row in rows:
             t.add_row(Path(row["log"]).parent.name + "/" + Path(row["log"]).name,

@@ -40,8 +40,9 @@ def format_metrics_row(m: dict) -> list[str]:
                                                     "{:.1f}")]
 
 
-METRIC_HEADERS = ["RMS err [mm]", "IAE [mm s]", "overshoot [%]", "settling [s]",
-                  "ss err [mm]", "u RMS", "u TV", "sat [%]"]
+# brackets escaped: rich would read "[mm]" as markup and drop it
+METRIC_HEADERS = [r"RMS err \[mm]", r"IAE \[mm s]", r"overshoot \[%]", r"settling \[s]",
+                  r"ss err \[mm]", "u RMS", "u TV", r"sat \[%]"]
 
 
 def register(app: typer.Typer, console) -> None:

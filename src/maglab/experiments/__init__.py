@@ -21,16 +21,20 @@ from maglab.experiments.plots import (
 from maglab.experiments.replay import ReplayResult, replay
 from maglab.experiments.report import write_compare_report, write_replay_report
 from maglab.experiments.runner import RunResult, Scenario, load_scenario, run
+from maglab.experiments.zones import THESIS_ZONES, OffsetZone, offset_zone, zone_study
 
 __all__ = [
     "CONTROLLER_NAMES",
     "ESTIMATOR_NAMES",
     "ReplayResult",
+    "OffsetZone",
     "RunResult",
     "Scenario",
+    "THESIS_ZONES",
     "design_controller",
     "design_estimator",
     "load_scenario",
+    "offset_zone",
     "plot_bode",
     "plot_closed_loop_poles",
     "plot_eigenvalues_vs_position",
@@ -44,4 +48,5 @@ __all__ = [
     "run",
     "write_compare_report",
     "write_replay_report",
+    "zone_study",
 ]

@@ -14,6 +14,11 @@ R^2 (:class:`FitResult`), and has a plot in :mod:`maglab.ident.plots`:
    Table 5)
 7. the AGH procedures: :func:`fit_ac_inductance` (eq. 4.13), :func:`fit_steady_current_line`
    (eq. 4.15), :func:`fit_current_gain` (eq. 4.4)
+8. grey-box output error in closed loop: :func:`fit_greybox` (seed 000 eq. 4.1), on the rig's
+   logs :func:`fit_rig_greybox`; :func:`write_greybox_preset` refines an identified preset
+
+Validation on the real rig (:mod:`maglab.ident.validation`): :func:`validate` replays the
+closed-loop logs with several models and tabulates the sim-versus-rig deviations.
 
 :func:`identify_inteco` runs them all on a data directory and writes a preset file;
 :mod:`maglab.ident.synthetic` simulates presets to make data for round-trip checks and
@@ -68,6 +73,22 @@ from maglab.ident.force import (
     fit_force,
     onset_current_model,
 )
+from maglab.ident.greybox import (
+    DEFAULT_GREYBOX_FREE,
+    ClosedLoopRun,
+    GreyboxFit,
+    GreyboxRun,
+    fit_greybox,
+    fit_rig_greybox,
+    integrated_autocorrelation,
+    load_run,
+    log_designs,
+    rig_runs,
+    simulate_run,
+    synthetic_run,
+    with_greybox,
+    write_greybox_preset,
+)
 from maglab.ident.inductance import (
     INDUCTANCE_NAMES,
     InductanceFit,
@@ -112,16 +133,26 @@ from maglab.ident.sensor import (
     fit_sensor,
     saturated_tail,
 )
+from maglab.ident.validation import (
+    ValidationReport,
+    ValidationRow,
+    closed_loop_logs,
+    validate,
+)
 
 __all__ = [
     "AcInductanceFit",
     "AghReport",
+    "ClosedLoopRun",
     "CurrentGainFit",
+    "DEFAULT_GREYBOX_FREE",
     "ExperimentData",
     "FirstOrderFit",
     "FitResult",
     "ForceFit",
     "ForceLawCheck",
+    "GreyboxFit",
+    "GreyboxRun",
     "INDUCTANCE_NAMES",
     "INTECO_PWM_POINTS",
     "InductanceFit",
@@ -143,10 +174,13 @@ __all__ = [
     "SteadyLineFit",
     "StepFit",
     "TransientInductanceFit",
+    "ValidationReport",
+    "ValidationRow",
     "ac_inductance",
     "agh_inductance",
     "calibration_offset",
     "check_force_law",
+    "closed_loop_logs",
     "detect_onset",
     "extract_operating_points",
     "find_steps",
@@ -157,31 +191,42 @@ __all__ = [
     "fit_curve",
     "fit_first_order",
     "fit_force",
+    "fit_greybox",
     "fit_inductance_model",
     "fit_inductance_transients",
     "fit_levitation",
     "fit_linear",
     "fit_model",
     "fit_pwm_map",
+    "fit_rig_greybox",
     "fit_sensor",
     "fit_steady_current_line",
     "holding_current_model",
     "identify_agh",
     "identify_inteco",
     "inductance_model",
+    "integrated_autocorrelation",
     "load_csv",
     "load_directory",
     "load_experiment",
     "load_logouts",
     "load_mat",
     "load_measurements",
+    "load_run",
     "load_sensor_calibration",
+    "log_designs",
     "noise_statistics",
     "onset_current_model",
     "r_squared",
+    "rig_runs",
     "saturated_fraction",
     "saturated_tail",
     "save_csv",
     "simulate_first_order",
+    "simulate_run",
+    "synthetic_run",
     "thesis_parameters",
+    "validate",
+    "with_greybox",
+    "write_greybox_preset",
 ]

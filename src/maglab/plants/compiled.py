@@ -11,6 +11,8 @@ parameter sample. They are transcriptions of ``IntecoPlant.f`` / ``jacobians`` (
 configurations. Other plant types have no kernel and their callers use the plant's methods.
 
 This module imports numba; ``maglab.plants`` does not import it, so the physics stays light.
+The kernels use numpy's error model: a division by zero (the ball at ``y = 0`` of the Manna
+model) gives ``inf`` and the simulator ends the run as "diverged" instead of raising.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ import math
 import numpy as np
 from numba import njit
 
-import maglab._numba_cache  # noqa: F401  (before any @njit(cache=True): the cache folder)
+import maglab._numba_cache  # noqa: F401  (before any @njit(cache=True, error_model="numpy"): the cache folder)
 from maglab.plants.agh import AghPlant
 from maglab.plants.inteco import IntecoPlant
 from maglab.plants.manna import MannaPlant
@@ -51,7 +53,7 @@ def kernel_spec(plant) -> tuple[int, np.ndarray] | None:
 
 
 # ---------------------------------------------------------------------- Inteco (seed 001)
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _coil(th, Lpos, v, I, U, sign, full):
     """Current rate of one coil and its partials d/d(z, v, I); eqs (13), (14) or (10).
     ``sign``: +1 lower coil, -1 upper (dL/dz = sign az Lpos)."""
@@ -77,7 +79,7 @@ def _coil(th, Lpos, v, I, U, sign, full):
     return (Nf / Dn, (N_z * Dn - Nf * L_z) / D2, -L_z * I / Dn, (N_I * Dn - Nf * D_I) / D2)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _inteco(th, x, u, out, A, full, double):
     m, g, az, Lz, gap, I_idle, drag = th[0], th[1], th[2], th[3], th[12], th[14], th[15]
     z, v, I1 = x[0], x[1], x[2]
@@ -109,7 +111,7 @@ def _inteco(th, x, u, out, A, full, double):
 
 
 # ---------------------------------------------------------------------- Manna, AGH
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _manna(th, x, u, out, A):
     R, L, M, g = th[0], th[1], th[2], th[3]
     i, y = x[0], x[1]
@@ -125,7 +127,7 @@ def _manna(th, x, u, out, A):
         A[2, 1] = i * i / (M * y * y)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _agh(th, x, u, out, A):
     m, T, k, uc, Lc, a, b, g = th[0], th[1], th[2], th[3], th[4], th[5], th[6], th[7]
     if k * (u[0] + uc) < x[2]:  # the current falls: the slower time constant (Figs 3.3-3.4)
@@ -144,7 +146,7 @@ def _agh(th, x, u, out, A):
         A[2, 2] = -1.0 / T
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def evaluate(kind, th, x, u, out, A):
     """``f`` into ``out`` and ``df/dx`` into ``A`` (either may be empty to skip it)."""
     if kind == INTECO:
@@ -165,7 +167,7 @@ _NONE = np.zeros(0)
 _NONE2 = np.zeros((0, 0))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def f(kind, th, x, u):
     """``f(x, u)`` of the plant ``kind``, a new ``(n,)`` array."""
     out = np.empty(x.size)
@@ -173,7 +175,7 @@ def f(kind, th, x, u):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def jac(kind, th, x, u):
     """``df/dx (n, n)`` of the plant ``kind``."""
     A = np.empty((x.size, x.size))

@@ -78,7 +78,7 @@ class BatchResult:
         return float(np.mean([s == "ok" for s in self.status]))
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, error_model="numpy")
 def _run_batch(kind, thetas, x0s, out_idx, noises, s_quant, s_low, s_high, meas_delay, has_est,
                xh0s, Ae, Be, Le, ce, meas_src, meas_idx, Ac, Bc, Cc, Dc, w0, u0c, xc0, cu_min,
                cu_max,

@@ -35,7 +35,7 @@ def output_selection(plant) -> np.ndarray | None:
     return np.array(idx, dtype=np.int64)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def run_loop(kind, theta, x0, out_idx, noise, s_quant, s_low, s_high, meas_delay,
          has_est, xh0, Ae, Be, Le, ce,
          meas_src, meas_idx, Ac, Bc, Cc, Dc, w0, u0c, xc0, cu_min, cu_max,

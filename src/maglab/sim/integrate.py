@@ -41,7 +41,7 @@ def rk4_sample(f, x, u, dv, Ts, substeps, ip, iv, lo, hi):
     return x, contact
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def rk4_inplace(kind, theta, x, u, dv, Ts, substeps, ip, iv, lo, hi, work):
     """Compiled RK4 over one sample: ``x`` is advanced in place, ``work`` is a ``(5, n)``
     scratch array, ``dv`` is added to the velocity derivative (row ``iv``); returns the contact
@@ -53,7 +53,7 @@ def rk4_inplace(kind, theta, x, u, dv, Ts, substeps, ip, iv, lo, hi, work):
     k3 = work[2]
     k4 = work[3]
     tmp = work[4]
-    none = np.zeros((0, 0))
+    none = work[:0, :0]  # "no Jacobian": an empty view, no allocation per call
     contact = 0
     for _ in range(substeps):
         evaluate(kind, theta, x, u, k1, none)

@@ -1,0 +1,343 @@
+"""Benchmark: one 10 s closed-loop run, maglab's simulator against python-control and
+``solve_ivp`` per sample, on the same loop, in the same run.
+
+    .venv/bin/python benchmarks/bench_sim.py [--repeats 5] [--duration 10] [--seed 1]
+
+The loop (issue 4, "Speed"): the ``inteco-rig`` preset at 10 mm, the rig's LQI and Kalman
+filter (:mod:`maglab.experiments.designs`), Ts = 1 ms, the rig's sensor noise (seed 001
+Table 2; the position reading saturates at 0 and 20 mm), the multistep "stairs" reference
+(seed 001 section 8.1.1) for ``--duration`` seconds. Every method gets the same noise
+sequence (drawn as maglab draws it: ``rng.standard_normal((steps, 2)) * std``), the same
+controller and estimator matrices (their ``linear_form()``), the same input clipping, so the
+trajectories must agree to the accuracy of each integrator:
+
+(a) maglab ``simulate`` with its defaults (RK4, 2 sub-steps per sample, the compiled loop);
+(b) python-control's best route: python-control cannot mix a continuous plant with a discrete
+    controller (its issue 933), so the whole loop is one discrete-time ``control.nlsys`` whose
+    update function reads the sensors, runs the KF and the LQI and integrates the plant over
+    one sample with the same RK4 (2 sub-steps), run by ``control.input_output_response``.
+    Two right-hand sides: ``plant.f`` (maglab's vectorised model, what a user would pass) and
+    a hand-written scalar one with ``math`` (the fastest pure-Python plant we could write);
+    the ratio is taken against the faster;
+(c) ``scipy.integrate.solve_ivp`` called once per sample for the plant (the scalar right-hand
+    side), the same KF/LQI in Python around it, with the settings of ``IVP_SETTINGS``:
+    scipy's defaults, RK45 at rtol 1e-6 / atol 1e-9, and DOP853 at rtol 1e-10 / atol 1e-13;
+    the ratio is taken against the fastest setting whose error is within the 0.01 um of (a)
+    (over one 1 ms sample the plant is so smooth that even the defaults meet it).
+Also printed: python-control's own cost per sample (an update that returns its state), the
+floor under any update function run by ``input_output_response``; maglab's error with one
+RK4 sub-step; and the same run through the kernel prototyped in ``bench_sim_batch.py`` (the
+right-hand side specialised at compile time), checked against ``simulate`` to the last bit.
+
+Accuracy is measured against a reference run of the same loop: maglab's RK4 with 64
+sub-steps per sample (its error is 32^4 ~ 1e6 times below that of 2 sub-steps); with
+``--adaptive`` also against maglab's ``method="adaptive"`` (``solve_ivp`` DOP853, rtol 1e-11).
+The methods are timed round-robin (``--rounds`` rounds; in each, maglab ``--repeats`` times
+and every peer once, so that a change of machine load hits all alike); a peer's ratio is the
+median over rounds of its time over maglab's median time in the same round. The compiled loop
+is compiled, or loaded from numba's cache, before timing. Targets (issue 4): >= 50x faster
+than python-control and >= 40x faster than ``solve_ivp`` per sample.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import time
+import warnings
+
+import numpy as np
+
+from maglab.experiments.designs import design_controller, design_estimator
+from maglab.plants import get_plant
+from maglab.sim import ClosedLoop, default_sensors, reference_by_name, simulate
+
+TS = 1e-3
+SUBSTEPS = 2
+#: solve_ivp settings tried per sample: (method, rtol, atol); None = scipy's defaults
+IVP_SETTINGS = (("RK45", None, None), ("RK45", 1e-6, 1e-9), ("DOP853", 1e-10, 1e-13))
+
+
+class Problem:
+    """Everything the three implementations share (SI, absolute signals)."""
+
+    def __init__(self, duration: float, seed: int):
+        self.plant = plant = get_plant("inteco-rig")
+        self.ctrl = design_controller("lqi", plant, Ts=TS)
+        self.est = design_estimator("kf", plant, Ts=TS)
+        self.sensors = default_sensors(plant, noise=True)
+        self.loop = ClosedLoop(controller=self.ctrl, estimator=self.est, sensors=self.sensors)
+        self.reference = reference_by_name("stairs")
+        self.duration = duration
+        self.seed = seed
+        self.steps = int(round(duration / TS))
+        self.times = np.arange(self.steps) * TS
+        self.refs = np.array([float(self.reference(t)) for t in self.times])
+        stds = np.array([s.noise_std for s in self.sensors.outputs])
+        # the same draws as maglab's compiled loop: rng.standard_normal((steps, p)) * std
+        self.noise = np.random.default_rng(seed).standard_normal((self.steps, 2)) * stds
+        self.y_low = np.array([-np.inf if s.low is None else s.low for s in self.sensors.outputs])
+        self.y_high = np.array([np.inf if s.high is None else s.high
+                                for s in self.sensors.outputs])
+        from maglab.linear import equilibrium
+
+        self.op = equilibrium(plant, position=float(self.refs[0]))
+        self.x0 = self.op.x.copy()
+        c, e = self.ctrl.linear_form(), self.est.linear_form()
+        self.c, self.e = c, e
+        self.u_lo, self.u_hi = plant.input_bounds
+        self.theta = _theta(plant)
+
+    def simulate(self, substeps: int = SUBSTEPS, method: str = "rk4"):
+        return simulate(self.plant, self.loop, self.reference, duration=self.duration,
+                        rng=np.random.default_rng(self.seed), substeps=substeps, method=method)
+
+
+class PyLoop:
+    """Sensors, Kalman filter and LQI of the loop in plain NumPy (their linear forms):
+    ``step(k, x)`` returns the input applied over sample ``k`` given the true state ``x``."""
+
+    def __init__(self, pb: Problem):
+        self.pb = pb
+        c, e = pb.c, pb.e
+        self.Ae, self.Be, self.Le, self.ce = e.Ae, e.Be, e.Le, e.ce
+        self.Cc, self.Dc, self.Ac, self.Bc = c.Cc, c.Dc, c.Ac, c.Bc
+        self.w0, self.u0 = c.w0, c.u0
+        self.lo = np.maximum(c.u_min, pb.u_lo)
+        self.hi = np.minimum(c.u_max, pb.u_hi)
+        self.reset()
+
+    def reset(self):
+        self.xh = self.pb.op.x.copy()
+        self.xc = self.pb.c.xc0.copy()
+        self.u_prev = self.pb.op.u.copy()
+
+    def step(self, k: int, x: np.ndarray) -> np.ndarray:
+        pb = self.pb
+        y = np.clip(x[[0, 2]] + pb.noise[k], pb.y_low, pb.y_high)  # z, I1 readings
+        self.xh = self.Ae @ self.xh + self.Be @ self.u_prev + self.Le @ y + self.ce
+        w = np.append(self.xh, pb.refs[k]) - self.w0
+        u = np.clip(self.u0 + self.Cc @ self.xc + self.Dc @ w, self.lo, self.hi)
+        self.xc = self.Ac @ self.xc + self.Bc @ w
+        self.u_prev = u
+        return u
+
+
+def _theta(plant):
+    p = plant.params
+    return (p.m, p.g, p.R, p.L0, p.az, p.Lz, p.aI, p.bI, p.LI, p.k, p.c, p.V_min, p.gap,
+            p.U_min)
+
+
+def scalar_rhs(theta):
+    """Hand-written scalar right-hand side of the reduced single-coil Inteco model (seed 001
+    eqs. 13, 14, 25; the lower coil at its idle current ``V_min / R``), ``math`` only."""
+    m, g, R, L0, az, Lz, aI, bI, LI, k, c, V_min, gap, U_min = theta
+    I2 = V_min / R
+    lower = 0.5 * az * Lz * I2 * I2
+
+    def f(x, u):
+        z, v, I1 = x[0], x[1], x[2]
+        e_up = math.exp(-az * z)
+        force = -0.5 * az * Lz * e_up * I1 * I1 + lower * math.exp(-az * (gap - z)) + m * g
+        V = k * u + c if u >= U_min else V_min
+        L = L0 + Lz * e_up + LI * math.atan(aI * I1 - bI)
+        return np.array([v, force / m, (V - R * I1) / L])
+
+    return f
+
+
+def rk4(f, x, u, h, substeps):
+    for _ in range(substeps):
+        k1 = f(x, u)
+        k2 = f(x + 0.5 * h * k1, u)
+        k3 = f(x + 0.5 * h * k2, u)
+        k4 = f(x + h * k3, u)
+        x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return x
+
+
+def run_python_control(pb: Problem, rhs) -> np.ndarray:
+    """The loop as one discrete-time ``control.nlsys`` (state: plant x, estimate, LQI
+    integrator, previous input); returns the position at the samples. ``rhs=None`` measures
+    python-control's own cost per sample: an update that returns its state unchanged."""
+    import control
+
+    c, e = pb.c, pb.e
+    lo, hi = np.maximum(c.u_min, pb.u_lo), np.minimum(c.u_max, pb.u_hi)
+    h = TS / SUBSTEPS
+
+    def update(t, s, inp, params):
+        x, xh, xc, u_prev = s[0:3], s[3:6], s[6:7], s[7:8]
+        r, nz, ni = inp
+        y = np.clip(np.array([x[0] + nz, x[2] + ni]), pb.y_low, pb.y_high)
+        xh = e.Ae @ xh + e.Be @ u_prev + e.Le @ y + e.ce
+        w = np.append(xh, r) - c.w0
+        u = np.clip(c.u0 + c.Cc @ xc + c.Dc @ w, lo, hi)
+        xc = c.Ac @ xc + c.Bc @ w
+        x = rk4(rhs, x, u[0], h, SUBSTEPS)
+        return np.concatenate([x, xh, xc, u])
+
+    def unchanged(t, s, inp, params):
+        return s
+
+    sys = control.nlsys(update if rhs is not None else unchanged,
+                        lambda t, s, inp, params: s[0:1], dt=TS, states=8, inputs=3,
+                        outputs=1, name="loop")
+    U = np.vstack([pb.refs, pb.noise[:, 0], pb.noise[:, 1]])
+    s0 = np.concatenate([pb.x0, pb.op.x, c.xc0, pb.op.u])
+    resp = control.input_output_response(sys, pb.times, U, s0)
+    return np.asarray(resp.outputs).ravel()[: pb.steps]
+
+
+def run_solve_ivp(pb: Problem, rhs, *, rtol: float | None, atol: float | None,
+                  method: str = "RK45") -> np.ndarray:
+    """``solve_ivp`` over each sample with the input held; the KF/LQI of :class:`PyLoop`."""
+    from scipy.integrate import solve_ivp
+
+    loop = PyLoop(pb)
+    x = pb.x0.copy()
+    z = np.empty(pb.steps)
+    tol = {} if rtol is None else {"rtol": rtol, "atol": atol}
+    for k in range(pb.steps):
+        z[k] = x[0]
+        u = loop.step(k, x)[0]
+        sol = solve_ivp(lambda _t, s, u=u: rhs(s, u), (0.0, TS), x, method=method, **tol)
+        x = sol.y[:, -1]
+    return z
+
+
+def run_prototype(pb: Problem, substeps: int = SUBSTEPS) -> np.ndarray:
+    """The same run through the lane kernel prototyped in ``bench_sim_batch.py`` (one lane):
+    the plant's right-hand side specialised at compile time instead of ``maglab.plants.
+    compiled.evaluate``'s run-time dispatch with Jacobian partials. Positions at the samples."""
+    from bench_sim_batch import lanes_batch
+
+    p, c, e = pb.plant.params, pb.c, pb.e
+    theta = np.array([[p.m, p.g, p.az, p.Lz, p.gap, p.idle_current, p.L0, p.LI, p.aI, p.bI,
+                       p.R, p.k, p.c, p.V_min, p.U_min]])
+    Z, U = np.empty((1, pb.steps)), np.empty((1, pb.steps))
+    lanes_batch(theta, pb.x0[None, :], pb.op.x[None, :], pb.op.u.copy(), pb.noise[None],
+                pb.refs, np.array([0, 2]), pb.y_low, pb.y_high, e.Ae, e.Be, e.Le, e.ce, c.Ac,
+                c.Bc, c.Cc, c.Dc, c.w0, c.u0, c.xc0, float(max(c.u_min[0], pb.u_lo[0])),
+                float(min(c.u_max[0], pb.u_hi[0])), TS, substeps,
+                *map(float, pb.plant.position_bounds), 1, Z, U)
+    return Z[0]
+
+
+def timed(fn):
+    t0 = time.perf_counter()
+    out = fn()
+    return time.perf_counter() - t0, out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--rounds", type=int, default=3,
+                        help="rounds; each times every peer once and maglab --repeats times")
+    parser.add_argument("--repeats", type=int, default=5, help="maglab runs per round")
+    parser.add_argument("--duration", type=float, default=10.0, help="simulated time [s]")
+    parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--adaptive", action="store_true",
+                        help="also check against maglab's adaptive reference (slow)")
+    args = parser.parse_args()
+    warnings.simplefilter("ignore", category=DeprecationWarning)
+
+    pb = Problem(args.duration, args.seed)
+    f_plant = pb.plant.f
+    f_scalar = scalar_rhs(pb.theta)
+    xs = np.random.default_rng(0).uniform([0.002, -0.3, 0.2], [0.02, 0.3, 2.0], (20, 3))
+    us = np.random.default_rng(1).uniform(0.0, 1.0, 20)
+    dev = max(np.max(np.abs(f_scalar(x, u) - f_plant(x, np.array([u]))))
+              for x, u in zip(xs, us, strict=True))
+    assert dev < 1e-9, f"scalar right-hand side differs from plant.f by {dev}"
+
+    first = pb.simulate()  # compile / load the numba cache outside the timing
+    assert first.status == "ok" and not first.events, first.status
+    assert first.info["engine"] == "compiled-loop"
+    z_ref = pb.simulate(substeps=64).position
+    z_one = pb.simulate(substeps=1).position
+    z_proto = run_prototype(pb)
+    proto_dev = float(np.max(np.abs(z_proto - first.position)))
+
+    peers = [
+        ("python-control nlsys, RK4 x2, plant.f",
+         lambda: run_python_control(pb, lambda x, u: f_plant(x, np.array([u])))),
+        ("python-control nlsys, RK4 x2, scalar f", lambda: run_python_control(pb, f_scalar)),
+    ]
+    for method, rtol, atol in IVP_SETTINGS:
+        tol = "default tolerances" if rtol is None else f"rtol {rtol:g} atol {atol:g}"
+        peers.append((f"solve_ivp per sample, {method} {tol}",
+                      lambda m=method, r=rtol, a=atol: run_solve_ivp(pb, f_scalar, rtol=r,
+                                                                     atol=a, method=m)))
+    peers.append(("python-control's own loop (update returns its state)",
+                  lambda: run_python_control(pb, None)))
+    # round-robin, so that a change of machine load during the run hits every method alike;
+    # each ratio is taken against maglab's median of the same round
+    ours_t, peer_t, ratios, results = [], {n: [] for n, _ in peers}, {n: [] for n, _ in peers}, {}
+    proto_t = []
+    z_ours = first.position
+    for _ in range(args.rounds):
+        round_t = []
+        for _ in range(args.repeats):
+            t, tr = timed(pb.simulate)
+            round_t.append(t)
+            z_ours = tr.position
+            proto_t.append(timed(lambda: run_prototype(pb))[0])
+        ours_t += round_t
+        for name, fn in peers:
+            t, z = timed(fn)
+            peer_t[name].append(t)
+            ratios[name].append(t / float(np.median(round_t)))
+            results[name] = z
+    t_ours = float(np.median(ours_t))
+
+    load = os.getloadavg()[0]
+    print(f"inteco-rig at 10 mm, LQI + KF, Ts = 1 ms, noise on, stairs, {args.duration:g} s "
+          f"({pb.steps} samples); {args.rounds} rounds, medians (load average {load:.2f} on "
+          f"{os.cpu_count()} cores)")
+    print(f"{'method':<54} {'time [ms]':>10} {'x maglab':>9} {'max|dz| vs maglab':>18} "
+          f"{'max|dz| vs ref':>15}")
+
+    def line(name, t, ratio, z):
+        dz = "" if z is None else (f"{np.max(np.abs(z - z_ours)) * 1e6:15.2e} um "
+                                   f"{np.max(np.abs(z - z_ref)) * 1e6:12.2e} um")
+        print(f"{name:<54} {t * 1e3:10.1f} {ratio:9.1f} {dz}")
+
+    line("maglab simulate (compiled loop, RK4 x2)", t_ours, 1.0, z_ours)
+    med = {name: float(np.median(ratios[name])) for name, _ in peers}
+    for name, _ in peers:
+        overhead = name.startswith("python-control's own")
+        line(name, float(np.median(peer_t[name])), med[name],
+             None if overhead else results[name])
+    pc = [n for n, _ in peers[:2]]
+    best_pc = min(pc, key=lambda n: med[n])
+    print(f"python-control, best route ({best_pc.rsplit(', ', 1)[-1]}): {med[best_pc]:.0f}x "
+          f"slower than maglab "
+          f"(target >= 50x); with plant.f: {med[pc[0]]:.0f}x")
+    ivp = [n for n, _ in peers if n.startswith("solve_ivp")]
+    accurate = [n for n in ivp if np.max(np.abs(results[n] - z_ref)) <= 1e-8]
+    if accurate:
+        best = min(accurate, key=lambda n: med[n])
+        print(f"solve_ivp per sample within 0.01 um, fastest such setting ({best[22:]}): "
+              f"{med[best]:.0f}x slower than maglab (target >= 40x)")
+    else:
+        print("no solve_ivp setting reached 0.01 um; see the table")
+    z_max = np.max(np.abs(z_ours - z_ref)) * 1e6
+    print(f"maglab's own error (RK4 x2 vs RK4 x64): {z_max:.2e} um; with 1 sub-step "
+          f"{np.max(np.abs(z_one - z_ref)) * 1e6:.2e} um (issue 4 bound: 0.01 um)")
+    t_proto = float(np.median(proto_t))
+    print(f"prototype kernel (bench_sim_batch.lanes_batch, one lane, RK4 x2): "
+          f"{t_proto * 1e3:.1f} ms, {t_ours / t_proto:.1f}x faster than simulate; python-control"
+          f" best route / prototype: {float(np.median(peer_t[best_pc])) / t_proto:.0f}x; "
+          f"max|dz| vs simulate {proto_dev:.1e} m")
+    if args.adaptive:
+        t, exact = timed(lambda: pb.simulate(method="adaptive"))
+        print(f"maglab adaptive reference (DOP853 rtol 1e-11): {t:.1f} s; max|dz| RK4 x2 vs it "
+              f"{np.max(np.abs(z_ours - exact.position)) * 1e6:.2e} um, RK4 x64 vs it "
+              f"{np.max(np.abs(z_ref - exact.position)) * 1e6:.2e} um")
+
+
+if __name__ == "__main__":
+    main()
