@@ -54,9 +54,9 @@ def kernel_spec(plant) -> tuple[int, np.ndarray] | None:
 
 # ---------------------------------------------------------------------- Inteco (seed 001)
 @njit(cache=True, error_model="numpy")
-def _coil(th, Lpos, v, I, U, sign, full):
-    """Current rate of one coil and its partials d/d(z, v, I); eqs (13), (14) or (10).
-    ``sign``: +1 lower coil, -1 upper (dL/dz = sign az Lpos)."""
+def _coil(th, Lpos, v, I, U, sign, full, want):
+    """Current rate of one coil and (``want``) its partials d/d(z, v, I); eqs (13), (14) or
+    (10). ``sign``: +1 lower coil, -1 upper (dL/dz = sign az Lpos)."""
     az, L0, LI, aI, bI, R, k, c, Vmin, Umin = (th[2], th[4], th[5], th[6], th[7], th[8], th[9],
                                                th[10], th[11], th[13])
     s = aI * I - bI
@@ -64,6 +64,8 @@ def _coil(th, Lpos, v, I, U, sign, full):
     L = L0 + Lpos + LI * math.atan(s)
     N = (k * U + c if U >= Umin else Vmin) - R * I
     L_z = sign * az * Lpos
+    if not want and not full:  # the right-hand side only (the simulator's RK4)
+        return N / L, 0.0, 0.0, 0.0
     d1 = LI * aI / q
     if not full:
         L2 = L * L
@@ -86,7 +88,8 @@ def _inteco(th, x, u, out, A, full, double):
     I2 = x[3] if double else I_idle
     e1 = Lz * math.exp(-az * z)
     e2 = Lz * math.exp(-az * (gap - z))
-    r1, r1z, r1v, r1I = _coil(th, e1, v, I1, u[0], -1.0, full)
+    want = A.size > 0
+    r1, r1z, r1v, r1I = _coil(th, e1, v, I1, u[0], -1.0, full, want)
     if out.size > 0:
         force = 0.5 * az * (e2 * I2 * I2 - e1 * I1 * I1) + m * g
         if full:
@@ -102,7 +105,7 @@ def _inteco(th, x, u, out, A, full, double):
         A[1, 2] = -az * e1 * I1 / m  # eq. (24) a23
         A[2, 0], A[2, 1], A[2, 2] = r1z, r1v, r1I
     if double:
-        r2, r2z, r2v, r2I = _coil(th, e2, v, I2, u[1], 1.0, full)
+        r2, r2z, r2v, r2I = _coil(th, e2, v, I2, u[1], 1.0, full, want)
         if out.size > 0:
             out[3] = r2
         if A.size > 0:
