@@ -13,19 +13,16 @@ from maglab.errors import ParameterError
 
 __all__ = ["register", "designs_from_log_name"]
 
-_CONTROLLERS = {"pid_anti_windup": "pid-antiwindup", "pid_gain_scheduling": "pid-scheduled",
-                "lqr_tracking": "lqr-tracking", "lqi": "lqi", "mpc": "mpc"}
-# the rig's "no_filter" runs used the raw position and current with the rig's own numerical
-# derivative for the velocity: maglab's "diff" estimator
-_ESTIMATORS = {"kf": "kf", "ekf": "ekf", "low_pass": "low-pass", "lo": "luenberger",
-               "no_filter": "diff"}
-
-
 def designs_from_log_name(path) -> tuple[str | None, str | None]:
-    """``(controller, estimator)`` design names from a log name like ``lqr_tracking-kf.mat``."""
-    stem = Path(path).stem
-    ctrl, _, est = stem.partition("-")
-    return _CONTROLLERS.get(ctrl), _ESTIMATORS.get(est)
+    """``(controller, estimator)`` design names from a log name like ``lqr_tracking-kf.mat``
+    (``(None, None)`` when the name does not tell)."""
+    from maglab.errors import DataFormatError
+    from maglab.ident import log_designs
+
+    try:
+        return log_designs(path)
+    except DataFormatError:
+        return None, None
 
 
 def register(app: typer.Typer, console) -> None:

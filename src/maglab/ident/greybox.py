@@ -88,9 +88,11 @@ DEFAULT_GREYBOX_FREE = ("az", "Lz", "L0")
 #: Controller part of the rig's log file names -> maglab design names.
 LOG_CONTROLLERS = {"pid_anti_windup": "pid-antiwindup", "pid_gain_scheduling": "pid-scheduled",
                    "lqr_tracking": "lqr-tracking", "lqi": "lqi", "mpc": "mpc"}
-#: Estimator part of the rig's log file names -> maglab design names.
+#: Estimator part of the rig's log file names -> maglab design names. The rig's "no_filter"
+#: runs used the raw position and current with its own numerical derivative for the velocity:
+#: maglab's "diff" estimator.
 LOG_ESTIMATORS = {"kf": "kf", "ekf": "ekf", "low_pass": "low-pass", "lo": "luenberger",
-                  "no_filter": "none"}
+                  "no_filter": "diff"}
 
 #: A run starts resting when its first position is this far from the reference [m].
 _RESTING = 1e-3
