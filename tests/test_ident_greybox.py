@@ -119,7 +119,7 @@ def test_integrated_autocorrelation_time():
 def test_log_names_give_the_designs():
     assert log_designs("x/lqr_tracking-kf.mat") == ("lqr-tracking", "kf")
     assert log_designs("pid_gain_scheduling-low_pass.mat") == ("pid-scheduled", "low-pass")
-    assert log_designs("lqi-no_filter.mat") == ("lqi", "diff")  # the rig's raw signals + its numerical derivative
+    assert log_designs("lqi-no_filter.mat") == ("lqi", "diff")  # raw signals, v by difference
     with pytest.raises(DataFormatError, match="cannot tell the designs"):
         log_designs("mystery-kf.mat")
 
