@@ -23,12 +23,6 @@ TS = 1e-3
 QX = [25e3, 0, 0.16]
 
 
-@pytest.fixture(scope="module")
-def model():
-    plant = get_plant("inteco-rig")
-    return linearize(plant, equilibrium(plant, z=0.010))
-
-
 def matched(got, want, tol):
     got = list(np.asarray(got, dtype=complex))
     assert len(got) == len(want)

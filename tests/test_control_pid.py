@@ -30,12 +30,6 @@ TS = 1e-3
 
 
 @pytest.fixture(scope="module")
-def model():
-    plant = get_plant("inteco-rig")
-    return linearize(plant, equilibrium(plant, z=0.010))
-
-
-@pytest.fixture(scope="module")
 def agh15():
     plant = get_plant("agh")
     return linearize(plant, equilibrium(plant, position=0.015))

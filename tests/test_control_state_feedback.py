@@ -25,12 +25,6 @@ QX = [25e3, 0, 0.16]
 
 
 @pytest.fixture(scope="module")
-def model():
-    plant = get_plant("inteco-rig")
-    return linearize(plant, equilibrium(plant, z=0.010))
-
-
-@pytest.fixture(scope="module")
 def double():
     plant = get_plant("inteco-rig", coils="double")
     return linearize(plant, equilibrium(plant, z=0.010))
