@@ -29,11 +29,11 @@ def configure() -> None:
     for rel in _MODULES:
         path = root / rel
         digest.update(path.read_bytes() if path.exists() else rel.encode())
-    base = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "maglab"
-    folder = base / f"numba-{digest.hexdigest()[:16]}"
     try:
+        base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "maglab"
+        folder = base / f"numba-{digest.hexdigest()[:16]}"
         folder.mkdir(parents=True, exist_ok=True)
-    except OSError:  # read-only home: keep numba's default (next to the sources)
+    except (OSError, RuntimeError, KeyError):  # no or read-only home: numba's default
         return
     numba.config.CACHE_DIR = str(folder)
 
