@@ -218,8 +218,24 @@ def fit_current_steps(
     return tuple(out)
 
 
+class _FittedInductance:
+    """What both L(z, I) fits share: the fitted values, R^2, and the model as a function."""
+
+    @property
+    def params(self) -> dict[str, float]:
+        return self.fit.params
+
+    @property
+    def r2(self) -> float:
+        return self.fit.r2
+
+    def __call__(self, z, I) -> np.ndarray:
+        """The fitted ``L(z, I)`` [H]."""
+        return inductance_model(self.params, z, I)
+
+
 @dataclass(frozen=True)
-class InductanceFit:
+class InductanceFit(_FittedInductance):
     """Eq. (7) fitted to ``L(z, I)`` points.
 
     Attributes
@@ -236,17 +252,6 @@ class InductanceFit:
     L: np.ndarray
     sources: tuple[str, ...] = ()
 
-    @property
-    def params(self) -> dict[str, float]:
-        return self.fit.params
-
-    @property
-    def r2(self) -> float:
-        return self.fit.r2
-
-    def __call__(self, z, I) -> np.ndarray:
-        """The fitted ``L(z, I)`` [H]."""
-        return inductance_model(self.params, z, I)
 
     def as_dict(self) -> dict:
         return {"n_points": int(self.z.size), "files": sorted(set(self.sources)),
@@ -303,7 +308,7 @@ def fit_inductance_model(
 
 
 @dataclass(frozen=True)
-class TransientInductanceFit:
+class TransientInductanceFit(_FittedInductance):
     """Eq. (7) fitted directly to the current transients (grey box, all steps at once).
 
     Attributes
@@ -333,16 +338,6 @@ class TransientInductanceFit:
     R: float
     sources: tuple[str, ...] = ()
 
-    @property
-    def params(self) -> dict[str, float]:
-        return self.fit.params
-
-    @property
-    def r2(self) -> float:
-        return self.fit.r2
-
-    def __call__(self, z, I) -> np.ndarray:
-        return inductance_model(self.params, z, I)
 
     def simulate(self) -> np.ndarray:
         """Currents of the fitted model for every step, shape of :attr:`current`."""
