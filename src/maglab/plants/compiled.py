@@ -27,8 +27,8 @@ from maglab.plants.agh import AghPlant
 from maglab.plants.inteco import IntecoPlant
 from maglab.plants.manna import MannaPlant
 
-__all__ = ["kernel_spec", "evaluate", "f", "jac", "INTECO", "INTECO_DOUBLE", "INTECO_FULL",
-           "INTECO_FULL_DOUBLE", "AGH", "MANNA"]
+__all__ = ["kernel_spec", "rhs", "jacobian", "evaluate", "f", "jac", "INTECO", "INTECO_DOUBLE",
+           "INTECO_FULL", "INTECO_FULL_DOUBLE", "AGH", "MANNA"]
 
 INTECO, INTECO_DOUBLE, INTECO_FULL, INTECO_FULL_DOUBLE, AGH, MANNA = 0, 1, 2, 3, 10, 20
 
@@ -53,10 +53,48 @@ def kernel_spec(plant) -> tuple[int, np.ndarray] | None:
 
 
 # ---------------------------------------------------------------------- Inteco (seed 001)
+# The right-hand sides are ``inline="always"`` with the model switches as constants, so that
+# ``rhs`` compiles to one straight-line body per plant kind (no Jacobian code, no calls): the
+# simulator's RK4 evaluates it 4 times per sub-step and it dominates the loop's cost.
+@njit(inline="always", error_model="numpy")
+def _coil_rate(th, Lpos, v, I, U, sign, full):
+    """dI/dt of one coil: eq. (14) with the dead zone (13), or eq. (10) when ``full``.
+    ``Lpos = Lz exp(-az d)`` at the coil's distance d; ``sign``: +1 lower coil, -1 upper."""
+    az, L0, LI, aI, bI, R, k, c, Vmin, Umin = (th[2], th[4], th[5], th[6], th[7], th[8], th[9],
+                                               th[10], th[11], th[13])
+    s = aI * I - bI
+    L = L0 + Lpos + LI * math.atan(s)
+    N = (k * U + c if U >= Umin else Vmin) - R * I
+    if not full:
+        return N / L
+    q = 1.0 + s * s
+    d1 = LI * aI / q
+    d2 = -2.0 * LI * aI * aI * s / (q * q)
+    L_z = sign * az * Lpos
+    return (N - L_z * v * I) / (0.5 * d2 * I * I + 2.0 * d1 * I + L)
+
+
+@njit(inline="always", error_model="numpy")
+def _inteco_rhs(th, x, u, out, full, double):
+    """Eqs (10)/(14) with the force of eq. (25); ``out`` gets ``f(x, u)``."""
+    m, g, az, Lz, gap, I_idle, drag = th[0], th[1], th[2], th[3], th[12], th[14], th[15]
+    z, v, I1 = x[0], x[1], x[2]
+    I2 = x[3] if double else I_idle
+    e1 = Lz * math.exp(-az * z)
+    e2 = Lz * math.exp(-az * (gap - z))
+    force = 0.5 * az * (e2 * I2 * I2 - e1 * I1 * I1) + m * g
+    if full:
+        force -= 0.5 * drag * v * abs(v)
+    out[0] = v
+    out[1] = force / m
+    out[2] = _coil_rate(th, e1, v, I1, u[0], -1.0, full)
+    if double:
+        out[3] = _coil_rate(th, e2, v, I2, u[1], 1.0, full)
+
+
 @njit(cache=True, error_model="numpy")
-def _coil(th, Lpos, v, I, U, sign, full, want):
-    """Current rate of one coil and (``want``) its partials d/d(z, v, I); eqs (13), (14) or
-    (10). ``sign``: +1 lower coil, -1 upper (dL/dz = sign az Lpos)."""
+def _coil_partials(th, Lpos, v, I, U, sign, full):
+    """d(dI/dt)/d(z, v, I) of one coil (eqs 13, 14 or 10)."""
     az, L0, LI, aI, bI, R, k, c, Vmin, Umin = (th[2], th[4], th[5], th[6], th[7], th[8], th[9],
                                                th[10], th[11], th[13])
     s = aI * I - bI
@@ -64,12 +102,10 @@ def _coil(th, Lpos, v, I, U, sign, full, want):
     L = L0 + Lpos + LI * math.atan(s)
     N = (k * U + c if U >= Umin else Vmin) - R * I
     L_z = sign * az * Lpos
-    if not want and not full:  # the right-hand side only (the simulator's RK4)
-        return N / L, 0.0, 0.0, 0.0
     d1 = LI * aI / q
     if not full:
         L2 = L * L
-        return N / L, -N * L_z / L2, 0.0, -R / L - N * d1 / L2
+        return -N * L_z / L2, 0.0, -R / L - N * d1 / L2
     d2 = -2.0 * LI * aI * aI * s / (q * q)
     d3 = 2.0 * LI * aI * aI * aI * (3.0 * s * s - 1.0) / (q * q * q)
     Nf = N - L_z * v * I
@@ -78,92 +114,122 @@ def _coil(th, Lpos, v, I, U, sign, full, want):
     N_z = -az * az * Lpos * v * I
     N_I = -L_z * v - R
     D_I = 0.5 * d3 * I * I + 3.0 * d2 * I + 3.0 * d1
-    return (Nf / Dn, (N_z * Dn - Nf * L_z) / D2, -L_z * I / Dn, (N_I * Dn - Nf * D_I) / D2)
+    return (N_z * Dn - Nf * L_z) / D2, -L_z * I / Dn, (N_I * Dn - Nf * D_I) / D2
 
 
 @njit(cache=True, error_model="numpy")
-def _inteco(th, x, u, out, A, full, double):
-    m, g, az, Lz, gap, I_idle, drag = th[0], th[1], th[2], th[3], th[12], th[14], th[15]
+def _inteco_jac(th, x, u, A, full, double):
+    """``df/dx`` of the Inteco models (eq. 24 at any state)."""
+    m, az, Lz, gap, I_idle, drag = th[0], th[2], th[3], th[12], th[14], th[15]
     z, v, I1 = x[0], x[1], x[2]
     I2 = x[3] if double else I_idle
     e1 = Lz * math.exp(-az * z)
     e2 = Lz * math.exp(-az * (gap - z))
-    want = A.size > 0
-    r1, r1z, r1v, r1I = _coil(th, e1, v, I1, u[0], -1.0, full, want)
-    if out.size > 0:
-        force = 0.5 * az * (e2 * I2 * I2 - e1 * I1 * I1) + m * g
-        if full:
-            force -= 0.5 * drag * v * abs(v)
-        out[0] = v
-        out[1] = force / m
-        out[2] = r1
-    if A.size > 0:
-        A[:, :] = 0.0
-        A[0, 1] = 1.0
-        A[1, 0] = 0.5 * az * az * (e2 * I2 * I2 + e1 * I1 * I1) / m  # eq. (24) a21
-        A[1, 1] = -drag * abs(v) / m if full else 0.0
-        A[1, 2] = -az * e1 * I1 / m  # eq. (24) a23
-        A[2, 0], A[2, 1], A[2, 2] = r1z, r1v, r1I
+    A[:, :] = 0.0
+    A[0, 1] = 1.0
+    A[1, 0] = 0.5 * az * az * (e2 * I2 * I2 + e1 * I1 * I1) / m  # eq. (24) a21
+    A[1, 1] = -drag * abs(v) / m if full else 0.0
+    A[1, 2] = -az * e1 * I1 / m  # eq. (24) a23
+    A[2, 0], A[2, 1], A[2, 2] = _coil_partials(th, e1, v, I1, u[0], -1.0, full)
     if double:
-        r2, r2z, r2v, r2I = _coil(th, e2, v, I2, u[1], 1.0, full, want)
-        if out.size > 0:
-            out[3] = r2
-        if A.size > 0:
-            A[1, 3] = az * e2 * I2 / m
-            A[3, 0], A[3, 1], A[3, 3] = r2z, r2v, r2I
+        A[1, 3] = az * e2 * I2 / m
+        A[3, 0], A[3, 1], A[3, 3] = _coil_partials(th, e2, v, I2, u[1], 1.0, full)
 
 
 # ---------------------------------------------------------------------- Manna, AGH
-@njit(cache=True, error_model="numpy")
-def _manna(th, x, u, out, A):
+@njit(inline="always", error_model="numpy")
+def _manna_rhs(th, x, u, out):
     R, L, M, g = th[0], th[1], th[2], th[3]
     i, y = x[0], x[1]
-    if out.size > 0:  # seed 003 eq. (3)
-        out[0] = (u[0] - R * i) / L
-        out[1] = x[2]
-        out[2] = g - i * i / (M * y)
-    if A.size > 0:  # eq. (8) at any state
-        A[:, :] = 0.0
-        A[0, 0] = -R / L
-        A[1, 2] = 1.0
-        A[2, 0] = -2.0 * i / (M * y)
-        A[2, 1] = i * i / (M * y * y)
+    out[0] = (u[0] - R * i) / L  # seed 003 eq. (3)
+    out[1] = x[2]
+    out[2] = g - i * i / (M * y)
 
 
 @njit(cache=True, error_model="numpy")
-def _agh(th, x, u, out, A):
-    m, T, k, uc, Lc, a, b, g = th[0], th[1], th[2], th[3], th[4], th[5], th[6], th[7]
-    if k * (u[0] + uc) < x[2]:  # the current falls: the slower time constant (Figs 3.3-3.4)
-        T = th[8]
+def _manna_jac(th, x, A):
+    R, L, M = th[0], th[1], th[2]
+    i, y = x[0], x[1]
+    A[:, :] = 0.0  # seed 003 eq. (8) at any state
+    A[0, 0] = -R / L
+    A[1, 2] = 1.0
+    A[2, 0] = -2.0 * i / (M * y)
+    A[2, 1] = i * i / (M * y * y)
+
+
+@njit(inline="always", error_model="numpy")
+def _agh_T(th, x, u):
+    """The coil's time constant: the slower one while the current falls (Figs 3.3-3.4)."""
+    return th[8] if th[2] * (u[0] + th[3]) < x[2] else th[1]
+
+
+@njit(inline="always", error_model="numpy")
+def _agh_rhs(th, x, u, out):
+    m, k, uc, Lc, a, b, g = th[0], th[2], th[3], th[4], th[5], th[6], th[7]
+    T = _agh_T(th, x, u)
     den = a * x[0] + b
     dL = -Lc * a / (den * den)
-    if out.size > 0:  # seed 000 eqs (3.7)-(3.9)
-        out[0] = x[1]
-        out[1] = g + dL * x[2] * x[2] / (2.0 * m)
-        out[2] = (-x[2] + k * (u[0] + uc)) / T
-    if A.size > 0:
-        A[:, :] = 0.0
-        A[0, 1] = 1.0
-        A[1, 0] = Lc * a * a / (den * den * den) * x[2] * x[2] / m
-        A[1, 2] = dL * x[2] / m
-        A[2, 2] = -1.0 / T
+    out[0] = x[1]  # seed 000 eqs (3.7)-(3.9)
+    out[1] = g + dL * x[2] * x[2] / (2.0 * m)
+    out[2] = (-x[2] + k * (u[0] + uc)) / T
+
+
+@njit(cache=True, error_model="numpy")
+def _agh_jac(th, x, u, A):
+    m, Lc, a, b = th[0], th[4], th[5], th[6]
+    T = _agh_T(th, x, u)
+    den = a * x[0] + b
+    A[:, :] = 0.0
+    A[0, 1] = 1.0
+    A[1, 0] = Lc * a * a / (den * den * den) * x[2] * x[2] / m
+    A[1, 2] = -Lc * a / (den * den) * x[2] / m
+    A[2, 2] = -1.0 / T
+
+
+@njit(inline="always", error_model="numpy")
+def rhs_inline(kind, th, x, u, out):
+    """``f(x, u)`` of the plant ``kind`` into ``out``, inlined into the caller (the simulator's
+    RK4 stages: no call, the kind's branch is predicted once per stage)."""
+    if kind == INTECO:
+        _inteco_rhs(th, x, u, out, False, False)
+    elif kind == INTECO_DOUBLE:
+        _inteco_rhs(th, x, u, out, False, True)
+    elif kind == INTECO_FULL:
+        _inteco_rhs(th, x, u, out, True, False)
+    elif kind == INTECO_FULL_DOUBLE:
+        _inteco_rhs(th, x, u, out, True, True)
+    elif kind == AGH:
+        _agh_rhs(th, x, u, out)
+    else:
+        _manna_rhs(th, x, u, out)
+
+
+@njit(cache=True, error_model="numpy")
+def rhs(kind, th, x, u, out):
+    """``f(x, u)`` of the plant ``kind`` into ``out``."""
+    rhs_inline(kind, th, x, u, out)
+
+
+@njit(cache=True, error_model="numpy")
+def jacobian(kind, th, x, u, A):
+    """``df/dx`` of the plant ``kind`` into ``A (n, n)``."""
+    if kind == INTECO or kind == INTECO_DOUBLE or kind == INTECO_FULL \
+            or kind == INTECO_FULL_DOUBLE:
+        _inteco_jac(th, x, u, A, kind == INTECO_FULL or kind == INTECO_FULL_DOUBLE,
+                    kind == INTECO_DOUBLE or kind == INTECO_FULL_DOUBLE)
+    elif kind == AGH:
+        _agh_jac(th, x, u, A)
+    else:
+        _manna_jac(th, x, A)
 
 
 @njit(cache=True, error_model="numpy")
 def evaluate(kind, th, x, u, out, A):
     """``f`` into ``out`` and ``df/dx`` into ``A`` (either may be empty to skip it)."""
-    if kind == INTECO:
-        _inteco(th, x, u, out, A, False, False)
-    elif kind == INTECO_DOUBLE:
-        _inteco(th, x, u, out, A, False, True)
-    elif kind == INTECO_FULL:
-        _inteco(th, x, u, out, A, True, False)
-    elif kind == INTECO_FULL_DOUBLE:
-        _inteco(th, x, u, out, A, True, True)
-    elif kind == AGH:
-        _agh(th, x, u, out, A)
-    else:
-        _manna(th, x, u, out, A)
+    if out.size > 0:
+        rhs(kind, th, x, u, out)
+    if A.size > 0:
+        jacobian(kind, th, x, u, A)
 
 
 _NONE = np.zeros(0)

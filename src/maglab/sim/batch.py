@@ -2,26 +2,28 @@
 
 Every run of a batch shares the controller, the estimator and the reference; each has its own
 initial state, its own plant parameters (a Monte Carlo over a preset's uncertainty, say) and its
-own noise stream (``rng.spawn``: run ``i`` equals ``simulate(..., rng=children[i])``). The runs
-are spread over the machine's cores by numba (``prange``), each running the compiled loop of
-:mod:`maglab.sim.compiled_loop`; the batch therefore needs the linear forms the compiled engine
-needs.
+own noise stream (``rng.spawn``: run ``i`` equals ``simulate(..., rng=children[i])``, to the
+last bit). The runs are cut into chunks of ``lane`` runs that worker threads (one per core)
+take in turn: a chunk's noise is drawn by numpy, then the chunk runs in lock step in the
+compiled loop of :mod:`maglab.sim.compiled_loop` (both release the GIL). The batch therefore
+needs the linear forms the compiled engine needs. Only positions and inputs are kept unless
+``record_states``: a batch is for statistics over many runs.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import os
 import time as _time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit, prange
 
 from maglab.errors import ParameterError
 from maglab.linear import equilibrium
-from maglab.sim.actuators import default_actuator
-from maglab.sim.compiled_loop import run_loop
-from maglab.sim.engine import ClosedLoop, _compiled_ready, _sampled_signals
+from maglab.sim.compiled_loop import run_lanes
+from maglab.sim.engine import ClosedLoop, _compiled_ready, _sampled_signals, kernel_inputs
 from maglab.sim.kernels import mechanics, plant_kind, plant_theta
 from maglab.sim.metrics import tracking_metrics
 
@@ -78,31 +80,11 @@ class BatchResult:
         return float(np.mean([s == "ok" for s in self.status]))
 
 
-@njit(parallel=True, cache=True, error_model="numpy")
-def _run_batch(kind, thetas, x0s, out_idx, noises, s_quant, s_low, s_high, meas_delay, has_est,
-               xh0s, Ae, Be, Le, ce, meas_src, meas_idx, Ac, Bc, Cc, Dc, w0, u0c, xc0, cu_min,
-               cu_max,
-               a_min, a_max, a_quant, ctrl_delay, u_inits, ref, dv, du, Ts, substeps, ip, iv,
-               lo, hi, stop_on_loss, loss_steps, T, X, Y, XH, U, R, lengths, status, contacts):
-    N = x0s.shape[0]
-    for i in prange(N):
-        ev_t = np.zeros(64)
-        ev_code = np.zeros(64, dtype=np.int64)
-        k_end, st, contact, n_ev = run_loop(
-            kind, thetas[i], x0s[i], out_idx, noises[i], s_quant, s_low, s_high, meas_delay,
-            has_est, xh0s[i], Ae, Be, Le, ce, meas_src, meas_idx, Ac, Bc, Cc, Dc, w0, u0c, xc0,
-            cu_min, cu_max, a_min, a_max, a_quant, ctrl_delay, u_inits[i], ref, dv, du, Ts,
-            substeps, ip, iv, lo, hi, stop_on_loss, loss_steps, T[i], X[i], Y[i], XH[i],
-            U[i], R[i], ev_t, ev_code)
-        lengths[i] = k_end
-        status[i] = st
-        contacts[i] = contact
-
-
 def simulate_batch(plant, loop: ClosedLoop, reference, *, duration: float | None = None,
                    x0=None, params=None, rng: np.random.Generator | None = None,
                    substeps: int = 2, stop_on_loss: bool = True, loss_time: float = 0.25,
-                   estimator_x0=None, record_states: bool = False) -> BatchResult:
+                   estimator_x0=None, record_states: bool = False, lane: int = 16,
+                   workers: int | None = None) -> BatchResult:
     """Run a batch of closed loops (see the module docstring).
 
     Parameters
@@ -113,14 +95,27 @@ def simulate_batch(plant, loop: ClosedLoop, reference, *, duration: float | None
         One per run (e.g. ``dataclasses.replace(plant.params, m=...)``).
     rng : numpy.random.Generator
         Required with noisy sensors; run ``i`` uses ``rng.spawn(N)[i]``.
+    record_states : bool
+        Keep every run's states ``(N, steps, n)`` (memory: 8 n bytes per run-sample).
+    lane : int
+        Runs advanced in lock step by one worker (16 fills the pipelines of this machine's
+        cores; 1 runs them one by one). The result does not depend on it.
+    workers : int, optional
+        Worker threads; default the machine's cores.
     """
+    if not (isinstance(lane, int) and lane >= 1):
+        raise ParameterError(f"simulate_batch: lane must be an integer >= 1, got {lane!r}")
+    if workers is None:
+        workers = os.cpu_count() or 1
+    if not (isinstance(workers, int) and workers >= 1):
+        raise ParameterError(f"simulate_batch: workers must be an integer >= 1, got {workers!r}")
     ready = _compiled_ready(plant, loop)
     if ready is None or plant_kind(plant) is None:
         raise ParameterError(
             "simulate_batch needs a built-in plant, linear_form() on the controller and the "
             "estimator, and sensors without a nonlinear characteristic; run simulate() per case"
         )
-    idx, cf, ef, meas_src, meas_idx = ready
+    idx, _, _, meas_src, meas_idx = ready
     if x0 is None and params is None:
         raise ParameterError("simulate_batch: give x0 (N, n) and/or params (N parameter sets)")
     plants = [plant] if params is None else [dataclasses.replace(plant, params=p)
@@ -149,48 +144,49 @@ def simulate_batch(plant, loop: ClosedLoop, reference, *, duration: float | None
             raise ParameterError(f"simulate_batch: x0 must have shape (N, {n}), got {x0s.shape}")
     refs, dvs, dus = _sampled_signals(loop, reference, steps, Ts, mass, m)
     times = np.arange(steps) * Ts
-    sensors = loop.sensors
-    stds = np.array([s.noise_std for s in sensors.outputs]) if sensors is not None else np.zeros(p)
-    noises = np.zeros((N, steps, p))
-    if np.any(stds > 0):
+    pack = kernel_inputs(plant, loop, ready, p)
+    children = None
+    if np.any(pack.stds > 0):
         if rng is None:
             raise ParameterError("sensor noise needs an rng (numpy.random.default_rng(seed))")
-        for i, child in enumerate(rng.spawn(N)):
-            noises[i] = child.standard_normal((steps, p)) * stds
-    inf = np.inf
-    outs = sensors.outputs if sensors is not None else ()
-    s_quant = np.array([s.quantum or 0.0 for s in outs]) if outs else np.zeros(p)
-    s_low = np.array([-inf if s.low is None else s.low for s in outs]) if outs else np.full(p, -inf)
-    s_high = np.array([inf if s.high is None else s.high for s in outs]) if outs else np.full(
-        p, inf)
-    actuator = loop.actuator or default_actuator(plant)
-    est = loop.estimator
-    has_est = est is not None
-    if has_est:
-        Ae, Be, Le, ce = ef.Ae, ef.Be, ef.Le, ef.ce
-    else:
-        Ae, Be, Le, ce = np.zeros((n, n)), np.zeros((n, m)), np.zeros((n, p)), np.zeros(n)
+        children = rng.spawn(N)
+    has_est = loop.estimator is not None
     xh0s = (np.array([o.x for o in ops]) if estimator_x0 is None
             else np.tile(np.asarray(estimator_x0, dtype=float), (N, 1)))
-    T = np.zeros((N, steps))
-    X = np.zeros((N, steps, n))
-    Y = np.zeros((N, steps, p))
-    XH = np.zeros((N, steps, n)) if has_est else np.zeros((N, 1, n))
-    U = np.zeros((N, steps, m))
-    R = np.zeros((N, steps))
-    lengths = np.zeros(N, dtype=np.int64)
-    status = np.zeros(N, dtype=np.int64)
-    contacts = np.zeros(N, dtype=np.int64)
+    P = np.empty((N, steps))
+    U = np.empty((N, steps, m))
+    X = np.empty((N, steps if record_states else 0, n))
+    Y, XH = np.empty((N, 0, p)), np.empty((N, 0, n))
+    ev_t, ev_code = np.zeros((N, 64)), np.zeros((N, 64), dtype=np.int64)
+    lengths, status, contacts, n_ev = (np.zeros(N, dtype=np.int64) for _ in range(4))
+    kind = plant_kind(plant)
     loop.controller.reset()
+
+    def chunk(start: int) -> None:
+        """Runs ``start .. start + lane``: their noise, then the lanes kernel (both release
+        the GIL, so the worker threads use every core)."""
+        sl = slice(start, min(start + lane, N))
+        if children is None:
+            noise = np.zeros((sl.stop - start, 0, p))
+        else:
+            noise = np.empty((sl.stop - start, steps, p))
+            for i, child in enumerate(children[sl]):
+                child.standard_normal(out=noise[i])
+        run_lanes(kind, thetas[sl], x0s[sl], idx, noise, *pack.sensors,
+                  int(loop.measurement_delay), has_est, xh0s[sl], *pack.estimator, meas_src,
+                  meas_idx, *pack.controller, int(loop.control_delay), u_inits[sl], refs, dvs,
+                  dus, Ts, int(substeps), ip, iv, float(lo), float(hi), bool(stop_on_loss),
+                  max(1, int(round(loss_time / Ts))), P[sl], U[sl], X[sl], Y[sl], XH[sl],
+                  ev_t[sl], ev_code[sl], lengths[sl], status[sl], contacts[sl], n_ev[sl])
+
     wall0 = _time.perf_counter()
-    _run_batch(
-        plant_kind(plant), thetas, x0s, idx, noises, s_quant, s_low, s_high,
-        int(loop.measurement_delay), has_est, xh0s, Ae, Be, Le, ce,
-        meas_src, meas_idx, cf.Ac, cf.Bc, cf.Cc, cf.Dc, cf.w0, cf.u0, cf.xc0,
-        cf.u_min, cf.u_max, actuator.u_min, actuator.u_max, float(actuator.quantum or 0.0),
-        int(loop.control_delay), u_inits, refs, dvs, dus, Ts,
-        int(substeps), ip, iv, float(lo), float(hi), bool(stop_on_loss),
-        max(1, int(round(loss_time / Ts))), T, X, Y, XH, U, R, lengths, status, contacts)
+    starts = range(0, N, lane)
+    if workers == 1 or len(starts) == 1:
+        for start in starts:
+            chunk(start)
+    else:
+        with ThreadPoolExecutor(max_workers=workers) as pool:
+            list(pool.map(chunk, starts))
     wall = _time.perf_counter() - wall0
     labels = []
     for st, c in zip(status, contacts, strict=True):
@@ -198,12 +194,11 @@ def simulate_batch(plant, loop: ClosedLoop, reference, *, duration: float | None
         if label == "ok" and c != 0:
             label = "stuck-to-coil" if c < 0 else "levitation-lost"
         labels.append(label)
-    positions = X[:, :, ip].copy()
     for i, k in enumerate(lengths):  # hold the last value after an early stop
         if k < steps:
-            positions[i, k:] = positions[i, k - 1] if k > 0 else x0s[i, ip]
+            P[i, k:] = P[i, k - 1] if k > 0 else x0s[i, ip]
             U[i, k:] = U[i, k - 1] if k > 0 else u_inits[i]
-    return BatchResult(time=times, reference=refs, positions=positions, inputs=U,
+    return BatchResult(time=times, reference=refs, positions=P, inputs=U,
                        states=X if record_states else None, lengths=lengths,
-                       status=tuple(labels), wall_time=wall, u_min=actuator.u_min,
-                       u_max=actuator.u_max)
+                       status=tuple(labels), wall_time=wall, u_min=pack.controller[9],
+                       u_max=pack.controller[10])

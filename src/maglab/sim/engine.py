@@ -326,7 +326,7 @@ def _compiled_ready(plant, loop):
 
 def _run_compiled(plant, loop, ready, x, est_x0, op0, refs, dvs, dus, rng, Ts, substeps, ip,
                   iv, lo, hi, stop_on_loss, loss_steps):
-    from maglab.sim.compiled_loop import run_loop
+    from maglab.sim.compiled_loop import EVENT_CODES, run_lanes
 
     idx, cf, ef, meas_src, meas_idx = ready
     ctrl, est = loop.controller, loop.estimator
@@ -334,43 +334,61 @@ def _run_compiled(plant, loop, ready, x, est_x0, op0, refs, dvs, dus, rng, Ts, s
     if est is not None:
         est.reset(est_x0.copy())
     steps, n, m, p = refs.size, x.size, len(plant.inputs), len(plant.outputs)
-    sensors = loop.sensors
-    stds = np.array([s.noise_std for s in sensors.outputs]) if sensors is not None else np.zeros(p)
-    if np.any(stds > 0):
+    pack = kernel_inputs(plant, loop, ready, p)
+    if np.any(pack.stds > 0):
         if rng is None:
             raise ParameterError("sensor noise needs an rng (numpy.random.default_rng(seed))")
-        noise = rng.standard_normal((steps, p)) * stds
+        noise = rng.standard_normal((1, steps, p))
     else:
-        noise = np.zeros((steps, p))
+        noise = np.zeros((1, 0, p))
+    P, U = np.empty((1, steps)), np.empty((1, steps, m))
+    X, Y, XH = np.empty((1, steps, n)), np.empty((1, steps, p)), np.empty(
+        (1, steps if est is not None else 0, n))
+    ev_t, ev_code = np.zeros((1, 1000)), np.zeros((1, 1000), dtype=np.int64)
+    k_end, st, contact, n_ev = (np.zeros(1, dtype=np.int64) for _ in range(4))
+    run_lanes(
+        plant_kind(plant), plant_theta(plant)[None, :], np.asarray(x, dtype=float)[None, :],
+        idx, noise, *pack.sensors, int(loop.measurement_delay), est is not None,
+        np.asarray(est_x0, dtype=float)[None, :], *pack.estimator, meas_src, meas_idx,
+        *pack.controller, int(loop.control_delay), np.asarray(op0.u, dtype=float)[None, :],
+        refs, dvs, dus, Ts, int(substeps), ip, iv, float(lo), float(hi), bool(stop_on_loss),
+        int(loss_steps), P, U, X, Y, XH, ev_t, ev_code, k_end, st, contact, n_ev)
+    k = int(k_end[0])
+    events = [Event(float(ev_t[0, i]), EVENT_CODES[int(ev_code[0, i])],
+                    "non-finite state" if ev_code[0, i] == 9 else "") for i in range(n_ev[0])]
+    status = "diverged" if st[0] == 1 else "ok"
+    T = np.arange(k) * Ts
+    return (T, X[0, :k], Y[0, :k], XH[0, :k] if est is not None else None, U[0, :k],
+            refs[:k], events, status, int(contact[0]), [])
+
+
+@dataclass(frozen=True)
+class KernelInputs:
+    """The sensor, estimator and controller arrays of :func:`run_lanes`, in its order."""
+
+    stds: np.ndarray
+    sensors: tuple  # stds, s_quant, s_low, s_high
+    estimator: tuple  # Ae, Be, Le, ce
+    controller: tuple  # Ac, Bc, Cc, Dc, w0, u0c, xc0, cu_min, cu_max, a_min, a_max, a_quant
+
+
+def kernel_inputs(plant, loop, ready, p: int) -> KernelInputs:
+    """Arrays of the loop's sensors, estimator form and controller form for the kernel."""
+    _, cf, ef, _, _ = ready
+    n, m = len(plant.states), len(plant.inputs)
+    outs = loop.sensors.outputs if loop.sensors is not None else ()
     inf = np.inf
-    s_quant = np.array([s.quantum or 0.0 for s in sensors.outputs]) if sensors else np.zeros(p)
-    s_low = np.array([-inf if s.low is None else s.low for s in sensors.outputs]) if sensors \
-        else np.full(p, -inf)
-    s_high = np.array([inf if s.high is None else s.high for s in sensors.outputs]) if sensors \
-        else np.full(p, inf)
-    actuator = loop.actuator or default_actuator(plant)
-    has_est = est is not None
-    if has_est:
-        Ae, Be, Le, ce = ef.Ae, ef.Be, ef.Le, ef.ce
+    stds = np.array([s.noise_std for s in outs]) if outs else np.zeros(p)
+    s_quant = np.array([s.quantum or 0.0 for s in outs]) if outs else np.zeros(p)
+    s_low = np.array([-inf if s.low is None else s.low for s in outs]) if outs else np.full(p, -inf)
+    s_high = np.array([inf if s.high is None else s.high for s in outs]) if outs else np.full(
+        p, inf)
+    if ef is not None:
+        est = (ef.Ae, ef.Be, ef.Le, ef.ce)
     else:
-        Ae, Be, Le, ce = np.zeros((n, n)), np.zeros((n, m)), np.zeros((n, p)), np.zeros(n)
-    T, X, Y, U, R = (np.empty(steps), np.empty((steps, n)), np.empty((steps, p)),
-                     np.empty((steps, m)), np.empty(steps))
-    XH = np.empty((steps, n))
-    ev_t, ev_code = np.zeros(1000), np.zeros(1000, dtype=np.int64)
-    k_end, st, contact, n_ev = run_loop(
-        plant_kind(plant), plant_theta(plant), np.asarray(x, dtype=float), idx, noise,
-        s_quant, s_low, s_high,
-        int(loop.measurement_delay), has_est, np.asarray(est_x0, dtype=float), Ae, Be, Le, ce,
-        meas_src, meas_idx, cf.Ac, cf.Bc, cf.Cc, cf.Dc, cf.w0, cf.u0, cf.xc0, cf.u_min,
-        cf.u_max, actuator.u_min, actuator.u_max, float(actuator.quantum or 0.0),
-        int(loop.control_delay), np.asarray(op0.u, dtype=float), refs, dvs, dus, Ts,
-        int(substeps), ip, iv, float(lo), float(hi), bool(stop_on_loss), int(loss_steps),
-        T, X, Y, XH, U, R, ev_t, ev_code)
-    names = {-1: "contact-coil", 1: "contact-floor", -2: "release-coil", 2: "release-floor",
-             9: "diverged"}
-    events = [Event(float(ev_t[i]), names[int(ev_code[i])],
-                    "non-finite state" if ev_code[i] == 9 else "") for i in range(n_ev)]
-    status = "diverged" if st == 1 else "ok"
-    return (T[:k_end], X[:k_end], Y[:k_end], XH[:k_end] if has_est else None, U[:k_end],
-            R[:k_end], events, status, contact, [])
+        est = (np.zeros((n, n)), np.zeros((n, m)), np.zeros((n, p)), np.zeros(n))
+    actuator = loop.actuator or default_actuator(plant)
+    ctrl = (cf.Ac, cf.Bc, cf.Cc, cf.Dc, cf.w0, cf.u0, cf.xc0, cf.u_min, cf.u_max,
+            actuator.u_min, actuator.u_max, float(actuator.quantum or 0.0))
+    return KernelInputs(stds=stds, sensors=(stds, s_quant, s_low, s_high), estimator=est,
+                        controller=ctrl)

@@ -14,7 +14,7 @@ import numpy as np
 from numba import njit
 from scipy.integrate import solve_ivp
 
-from maglab.plants.compiled import evaluate
+from maglab.plants.compiled import rhs
 
 __all__ = ["rk4_sample", "rk4_inplace", "adaptive_sample"]
 
@@ -53,22 +53,21 @@ def rk4_inplace(kind, theta, x, u, dv, Ts, substeps, ip, iv, lo, hi, work):
     k3 = work[2]
     k4 = work[3]
     tmp = work[4]
-    none = work[:0, :0]  # "no Jacobian": an empty view, no allocation per call
     contact = 0
     for _ in range(substeps):
-        evaluate(kind, theta, x, u, k1, none)
+        rhs(kind, theta, x, u, k1)
         k1[iv] += dv
         for i in range(n):
             tmp[i] = x[i] + 0.5 * h * k1[i]
-        evaluate(kind, theta, tmp, u, k2, none)
+        rhs(kind, theta, tmp, u, k2)
         k2[iv] += dv
         for i in range(n):
             tmp[i] = x[i] + 0.5 * h * k2[i]
-        evaluate(kind, theta, tmp, u, k3, none)
+        rhs(kind, theta, tmp, u, k3)
         k3[iv] += dv
         for i in range(n):
             tmp[i] = x[i] + h * k3[i]
-        evaluate(kind, theta, tmp, u, k4, none)
+        rhs(kind, theta, tmp, u, k4)
         k4[iv] += dv
         for i in range(n):
             x[i] += (h / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
