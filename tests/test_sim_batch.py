@@ -66,3 +66,31 @@ def test_batch_needs_linear_forms_and_inputs(setup):
     with pytest.raises(ParameterError, match="linear_form"):
         simulate_batch(plant, ClosedLoop(controller=Opaque()), reference_by_name("step"),
                        x0=np.zeros((2, 3)))
+
+
+def test_batch_does_not_depend_on_lanes_or_workers_and_stopped_lanes_drop_out(setup):
+    """Runs that stop (run 1 falls) leave the lock step without touching the others: every
+    chunking gives the same bits, and each run equals its serial run."""
+    plant, loop = setup
+    x0 = np.array([[0.010, 0.0, 0.951], [0.0265, 0.0, 0.951], [0.0101, 0.0, 0.951],
+                   [0.0099, 0.0, 0.951], [0.0102, 0.0, 0.951]])
+    ref = reference_by_name("step")
+    runs = [simulate_batch(plant, loop, ref, duration=0.6, x0=x0, rng=np.random.default_rng(3),
+                           lane=lane, workers=workers)
+            for lane, workers in ((16, 1), (1, 1), (2, 2), (3, 2))]
+    for other in runs[1:]:
+        np.testing.assert_array_equal(other.positions, runs[0].positions)
+        np.testing.assert_array_equal(other.inputs, runs[0].inputs)
+        assert other.status == runs[0].status
+    assert runs[0].status[1] == "levitation-lost" and runs[0].status.count("ok") == 4
+    children = np.random.default_rng(3).spawn(5)
+    serial = simulate(plant, loop, ref, duration=0.6, x0=x0[4], rng=children[4])
+    np.testing.assert_array_equal(runs[0].positions[4], serial.position)
+
+
+@pytest.mark.parametrize("bad", [{"lane": 0}, {"workers": 0}, {"lane": 2.5}])
+def test_batch_rejects_bad_chunking(setup, bad):
+    plant, loop = setup
+    with pytest.raises(ParameterError, match=next(iter(bad))):
+        simulate_batch(plant, loop, reference_by_name("step"), duration=0.1,
+                       x0=np.array([[0.010, 0.0, 0.951]]), rng=np.random.default_rng(0), **bad)
