@@ -62,8 +62,20 @@ def test_compiled_loop_reports_loss_of_levitation(plant):
 
 
 def test_compiled_engine_refuses_what_it_cannot_run():
+    """A sensor characteristic other than a polynomial (here a user's own) stays in Python."""
+    from maglab.sim.sensors import OutputSensor, SensorModel
+
+    class Cubic:
+        def voltage(self, x):
+            return 1e6 * np.asarray(x) ** 3
+
+        def position(self, v):
+            return np.cbrt(np.asarray(v) / 1e6)
+
     agh = get_plant("agh")
-    loop = ClosedLoop(controller=LinearStateFeedback(agh, 0.015), sensors=default_sensors(agh))
+    sensors = SensorModel(outputs=(OutputSensor(0.0, characteristic=Cubic()),
+                                   default_sensors(agh).outputs[1]))
+    loop = ClosedLoop(controller=LinearStateFeedback(agh, 0.015), sensors=sensors)
     with pytest.raises(ParameterError, match="compiled engine"):
         simulate(agh, loop, reference_by_name("square"), rng=np.random.default_rng(0),
                  engine="compiled")

@@ -176,6 +176,22 @@ class Compensator(ControllerBase):
         self.last_info["x_hat"] = self.x_op + x_est
         return u
 
+    def linear_form(self):
+        """The runtime as a :class:`~maglab.linear.forms.ControllerForm`: the realization with
+        the observer driven by the *clipped* input (``Bs``), as :meth:`step` drives it."""
+        if self.Ts is None or self._Phi is None:
+            return None
+        from maglab.linear.forms import ControllerForm
+
+        A, B, C, D = (np.array(a, dtype=float) for a in self._realization_matrices(discrete=True))
+        n = self.model.n_states
+        G = np.zeros((A.shape[0], self.n_inputs))
+        G[:n] = self.model.B if self.observer_form == "current" else self._Gu
+        return ControllerForm(Ac=A - G @ C, Bc=B - G @ D, Cc=C, Dc=D,
+                              w0=np.concatenate([self.y_op, [self.r_op]]), u0=self.u_op,
+                              xc0=np.zeros(A.shape[0]), u_min=self.u_min, u_max=self.u_max,
+                              Bs=G)
+
     def _realization_matrices(self, *, discrete: bool):
         model = self.model
         n, m, p = model.n_states, model.n_inputs, model.n_outputs

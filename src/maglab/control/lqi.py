@@ -21,6 +21,8 @@ in maglab's convention that gain is ``+0.1118``. The control law is the same in 
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from maglab.control.base import ControllerBase, as_weight, check_design_model, runtime_period
@@ -117,9 +119,14 @@ class LQIController(ControllerBase):
         self._c0 = self.u_op + self.Kx @ self.x_op
         self.xi = 0.0
 
-    @property
-    def linear_runtime(self) -> bool:  # conditional integration is not linear
-        return self.anti_windup == "none"
+    linear_runtime = True
+
+    def linear_form(self):
+        """The compiled loop's form; conditional integration marks the integrator state."""
+        form = super().linear_form()
+        if form is None or self.anti_windup == "none":
+            return form
+        return dataclasses.replace(form, windup=np.ones(1, dtype=bool))
 
     def reset(self) -> None:
         self.xi = 0.0

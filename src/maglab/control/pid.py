@@ -183,6 +183,34 @@ class PID(ControllerBase):
         self.last_info["integrating"] = integrate
         return u_sat
 
+    def linear_form(self):
+        """The runtime as a :class:`~maglab.linear.forms.ControllerForm` for the compiled
+        loop: states ``[I, D[k-1], (c r - y)[k-1]]``, the last set from the first sample (no
+        derivative kick), back-calculation as feedback of the clipped input, conditional
+        integration as a ``windup`` state. ``None`` without ``Ts`` or with scheduled gains."""
+        if self.Ts is None or type(self)._gains_for is not PID._gains_for:
+            return None
+        from maglab.linear.forms import ControllerForm
+
+        A, B, C, D = (np.array(a, dtype=float) for a in self._realization_matrices(discrete=True))
+        p = self.model.n_outputs
+        E0, Er = np.eye(p + 1)[0], np.eye(p + 1)[p]
+        Fc = np.zeros((3, p + 1))
+        Fc[2] = self.c * Er - E0
+        Bs = np.zeros((3, 1))
+        windup = np.zeros(3, dtype=bool)
+        if self.anti_windup == "back-calculation":
+            # I += Ts/Tt (u_sat - u) with u = u_op + C xc + D w
+            g = self.Ts / self.tt
+            A[0] -= g * C[0]
+            B[0] -= g * D[0]
+            Bs[0, 0] = g
+        elif self.anti_windup == "conditional":
+            windup[0] = True
+        return ControllerForm(Ac=A, Bc=B, Cc=C, Dc=D, w0=np.concatenate([self.y_op, [self.r_op]]),
+                              u0=self.u_op, xc0=np.zeros(3), u_min=self.u_min, u_max=self.u_max,
+                              Bs=Bs, Fc=Fc, windup=windup)
+
     # ------------------------------------------------------------------ linear analysis
     def transfer_function(self) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray,
                                                                                np.ndarray]]:

@@ -220,6 +220,43 @@ class RSTController(ControllerBase):
             self._v[0] = v
         return u
 
+    def linear_form(self):
+        """The runtime's difference equation as a
+        :class:`~maglab.linear.forms.ControllerForm`: states ``[y[k-1..], w[k-1..], u[k-1..],
+        v[k-1..]]`` (deviations; ``u`` the clipped input, fed back through ``Bs``)."""
+        from maglab.linear.forms import ControllerForm
+
+        p = self.model.n_outputs
+        order = max(self.R.size, self.A0.size) - 1
+        Rp = np.pad(self.R, (0, order + 1 - self.R.size))
+        A0p = np.pad(self.A0, (0, order + 1 - self.A0.size))
+        ny, nw_, nu = self.S.size - 1, self.T.size - 1, order
+        nc = ny + nw_ + 2 * nu
+        iy, iw, iu, iv = 0, ny, ny + nw_, ny + nw_ + nu
+        # v = T w - S y + (A0 - R)[1:] u_hist - A0[1:] v_hist
+        Cc = np.zeros((1, nc))
+        Cc[0, iy:iy + ny] = -self.S[1:]
+        Cc[0, iw:iw + nw_] = self.T[1:]
+        Cc[0, iu:iu + nu] = A0p[1:] - Rp[1:]
+        Cc[0, iv:iv + nu] = -A0p[1:]
+        Dc = np.zeros((1, p + 1))
+        Dc[0, 0], Dc[0, p] = -self.S[0], self.T[0]
+        Ac, Bc, Bs = np.zeros((nc, nc)), np.zeros((nc, p + 1)), np.zeros((nc, 1))
+        for start, size in ((iy, ny), (iw, nw_), (iu, nu), (iv, nu)):  # histories shift by one
+            for i in range(1, size):
+                Ac[start + i, start + i - 1] = 1.0
+        if ny:
+            Bc[iy, 0] = 1.0
+        if nw_:
+            Bc[iw, p] = 1.0
+        if nu:
+            Bs[iu, 0] = 1.0
+            Ac[iv] += Cc[0]
+            Bc[iv] += Dc[0]
+        w0 = np.concatenate([np.full(p, self.r_op), [self.r_op]])
+        return ControllerForm(Ac=Ac, Bc=Bc, Cc=Cc, Dc=Dc, w0=w0, u0=self.u_op, xc0=np.zeros(nc),
+                              u_min=self.u_min, u_max=self.u_max, Bs=Bs)
+
     def robustness_bound(self, omega) -> np.ndarray:
         """Eq. 6.59: ``|A0 Am / (q B S)|`` at ``z = exp(j omega Ts)`` (``omega`` in rad/s)."""
         z = np.exp(1j * np.asarray(omega, dtype=float) * self.Ts)

@@ -10,8 +10,15 @@ A runtime object that is an affine discrete-time system can describe itself with
 Controller (``needs`` decides what ``w`` holds: the state estimate or the measured outputs)::
 
     w[k] = [measurement[k]; reference[k]]
-    u[k] = clip(u0 + Cc xc[k] + Dc (w[k] - w0), u_min, u_max)
-    xc[k+1] = Ac xc[k] + Bc (w[k] - w0)
+    xc[0] = xc0 + Fc (w[0] - w0)                         (first sample only)
+    v[k] = u0 + Cc xc[k] + Dc (w[k] - w0),   u[k] = clip(v[k], u_min, u_max)
+    xc[k+1] = Ac xc[k] + Bc (w[k] - w0) + Bs (u[k] - u0)
+
+``Bs`` feeds the clipped input back into the controller's state (back-calculation
+anti-windup, the input histories of a polynomial controller); ``Fc`` initialises states from
+the first sample (a derivative without kick). Conditional integration: a state ``i`` with
+``windup[i]`` drops its ``Bc`` term at a sample where it would push a clipped input further
+out (``v_q > u_max_q`` and ``Cc[q, i] (Bc (w - w0))_i > 0``, or the mirror below ``u_min``).
 
 Estimator (``y`` the measurement, ``u_prev`` the input of the previous sample)::
 
@@ -38,9 +45,11 @@ def _arr(a, ndim):
 
 @dataclass(frozen=True, eq=False)
 class ControllerForm:
-    """``xc+ = Ac xc + Bc (w - w0)``, ``u = clip(u0 + Cc xc + Dc (w - w0))`` (shapes
-    ``(nc, nc)``, ``(nc, nw)``, ``(m, nc)``, ``(m, nw)``; ``w0 (nw,)``, ``u0 (m,)``,
-    ``xc0 (nc,)`` the state after ``reset()``)."""
+    """``xc+ = Ac xc + Bc (w - w0) + Bs (u - u0)``, ``u = clip(u0 + Cc xc + Dc (w - w0))``
+    (shapes ``(nc, nc)``, ``(nc, nw)``, ``(m, nc)``, ``(m, nw)``, ``Bs (nc, m)``; ``w0 (nw,)``,
+    ``u0 (m,)``, ``xc0 (nc,)`` the state after ``reset()``, ``Fc (nc, nw)`` its first-sample
+    map, ``windup (nc,)`` the conditionally integrated states; see the module docstring).
+    ``Bs``, ``Fc`` and ``windup`` default to zeros / none."""
 
     Ac: np.ndarray
     Bc: np.ndarray
@@ -51,14 +60,24 @@ class ControllerForm:
     xc0: np.ndarray
     u_min: np.ndarray
     u_max: np.ndarray
+    Bs: np.ndarray | None = None
+    Fc: np.ndarray | None = None
+    windup: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         for name, nd in (("Ac", 2), ("Bc", 2), ("Cc", 2), ("Dc", 2), ("w0", 1), ("u0", 1),
                          ("xc0", 1), ("u_min", 1), ("u_max", 1)):
             object.__setattr__(self, name, _arr(getattr(self, name), nd))
         nc, nw, m = self.Ac.shape[0], self.Dc.shape[1], self.Dc.shape[0]
+        for name, shape in (("Bs", (nc, m)), ("Fc", (nc, nw))):
+            value = getattr(self, name)
+            object.__setattr__(self, name, np.zeros(shape) if value is None else _arr(value, 2))
+        windup = np.zeros(nc, dtype=bool) if self.windup is None else np.asarray(self.windup)
+        object.__setattr__(self, "windup", np.ascontiguousarray(windup, dtype=bool))
         ok = (self.Ac.shape == (nc, nc) and self.Bc.shape == (nc, nw) and self.Cc.shape == (m, nc)
-              and self.w0.shape == (nw,) and self.u0.shape == (m,) and self.xc0.shape == (nc,))
+              and self.w0.shape == (nw,) and self.u0.shape == (m,) and self.xc0.shape == (nc,)
+              and self.Bs.shape == (nc, m) and self.Fc.shape == (nc, nw)
+              and self.windup.shape == (nc,))
         if not ok:
             raise ParameterError("ControllerForm: inconsistent matrix shapes")
 

@@ -13,7 +13,11 @@ from numpy.polynomial import polynomial as P
 
 from maglab.errors import ParameterError
 
-__all__ = ["PolynomialPositionSensor"]
+__all__ = ["PolynomialPositionSensor", "INVERSE_GRID"]
+
+
+#: Points of the table that starts the inverse characteristic (then Newton steps).
+INVERSE_GRID = 2049
 
 
 @dataclass(frozen=True)
@@ -66,7 +70,7 @@ class PolynomialPositionSensor:
     def position(self, voltage) -> np.ndarray:
         """Inverse characteristic: position [m] from a voltage [V] (clipped to the range)."""
         v = np.asarray(voltage, dtype=float)
-        grid = np.linspace(self.x_min, self.x_max, 2049)
+        grid = np.linspace(self.x_min, self.x_max, INVERSE_GRID)
         x = np.interp(v, self.voltage(grid), grid)
         deriv = P.polyder(self.coefficients)
         for _ in range(2):  # Newton refinement on the exact polynomial

@@ -113,7 +113,8 @@ def simulate_batch(plant, loop: ClosedLoop, reference, *, duration: float | None
     if ready is None or plant_kind(plant) is None:
         raise ParameterError(
             "simulate_batch needs a built-in plant, linear_form() on the controller and the "
-            "estimator, and sensors without a nonlinear characteristic; run simulate() per case"
+            "estimator, and sensors whose characteristic (if any) is a polynomial; run "
+            "simulate() per case"
         )
     idx, _, _, meas_src, meas_idx = ready
     if x0 is None and params is None:
@@ -200,5 +201,5 @@ def simulate_batch(plant, loop: ClosedLoop, reference, *, duration: float | None
             U[i, k:] = U[i, k - 1] if k > 0 else u_inits[i]
     return BatchResult(time=times, reference=refs, positions=P, inputs=U,
                        states=X if record_states else None, lengths=lengths,
-                       status=tuple(labels), wall_time=wall, u_min=pack.controller[9],
-                       u_max=pack.controller[10])
+                       status=tuple(labels), wall_time=wall, u_min=pack.actuator.u_min,
+                       u_max=pack.actuator.u_max)

@@ -46,21 +46,47 @@ def output_selection(plant) -> np.ndarray | None:
     return np.array(idx, dtype=np.int64)
 
 
+@njit(inline="always", error_model="numpy")
+def _polyval(x, c):
+    """``sum c[i] x^i`` by Horner's rule in numpy's ``polynomial.polyval`` order."""
+    acc = c[c.size - 1] + x * 0.0
+    for i in range(2, c.size + 1):
+        acc = c[c.size - i] + acc * x
+    return acc
+
+
+@njit(cache=True, error_model="numpy")
+def _inverse_characteristic(v, q, coef, dcoef, unit, xmin, xmax, grid, table):
+    """Position [m] of sensor voltage ``v`` (output ``q``): table interpolation and two
+    Newton steps on the polynomial, as ``PolynomialPositionSensor.position``."""
+    x = np.interp(v, table[q], grid[q])
+    for _ in range(2):
+        s = x / unit[q]
+        slope = _polyval(s, dcoef[q]) / unit[q]
+        x = min(max(x - (_polyval(s, coef[q]) - v) / slope, xmin[q]), xmax[q])
+    return x
+
+
 @njit(cache=True, nogil=True, error_model="numpy")
-def run_lanes(kind, thetas, x0s, out_idx, noise, stds, s_quant, s_low, s_high, meas_delay,
+def run_lanes(kind, thetas, x0s, out_idx, noise, stds, s_quant, s_low, s_high, s_char, s_coef,
+              s_dcoef, s_unit, s_xmin, s_xmax, s_grid, s_table, meas_delay,
               has_est, xh0s, Ae, Be, Le, ce, meas_src, meas_idx, Ac, Bc, Cc, Dc, w0, u0c, xc0,
-              cu_min, cu_max, a_min, a_max, a_quant, ctrl_delay, u_inits, ref, dv, du, Ts,
-              substeps, ip, iv, lo, hi, stop_on_loss, loss_steps,
+              Bs, Fc, windup, cu_min, cu_max, a_min, a_max, a_quant, ctrl_delay, u_inits, ref, dv,
+              du, Ts, substeps, ip, iv, lo, hi, stop_on_loss, loss_steps,
               P, U, X, Y, XH, ev_t, ev_code, k_end, status, contact, n_ev):
     """Run ``L = x0s.shape[0]`` closed loops of ``ref.size`` samples.
 
     Per lane ``l``: ``thetas[l]`` plant parameters, ``x0s[l]`` / ``xh0s[l]`` initial state and
     estimate ``(n,)``, ``u_inits[l]`` the input before the first sample ``(m,)``,
     ``noise[l]`` unit normal draws ``(steps, p)`` scaled by ``stds`` (or ``(L, 0, p)``: no
-    noise). Shared: the sensors (``s_*``, ``(p,)``), the estimator form ``x+ = Ae x + Be u +
-    Le y + ce``, the controller form (``xc+ = Ac xc + Bc w``, ``u = u0c + Cc xc + Dc w`` on
-    ``w = [selected signals - w0[:-1], r - w0[-1]]``, clipped to ``cu_*``), the actuator
-    (clip ``a_*``, quantum ``a_quant``), the delays, ``ref``/``dv``/``du`` per sample, RK4
+    noise). Shared: the sensors (``s_*``, ``(p,)``; ``s_char[q]``: output ``q`` is read through
+    a polynomial position characteristic ``s_coef[q]`` with the inverse tables ``s_grid[q]``,
+    ``s_table[q]``, see :func:`maglab.sim.engine.kernel_inputs`), the estimator form
+    ``x+ = Ae x + Be u + Le y + ce``, the controller form
+    (:class:`maglab.linear.forms.ControllerForm`: ``Ac``, ``Bc``, ``Cc``, ``Dc``, ``Bs``,
+    ``Fc``, ``windup`` on ``w = [selected signals - w0[:-1], r - w0[-1]]``,
+    ``u = u0c + Cc xc + Dc w`` clipped to ``cu_*``), the actuator (clip ``a_*``, quantum
+    ``a_quant``), the delays, ``ref``/``dv``/``du`` per sample, RK4
     with ``substeps`` per sample ``Ts`` and contact at ``lo``/``hi`` on state ``ip``.
 
     Outputs per lane: ``P[l, k]`` position and ``U[l, k]`` applied input at every sample;
@@ -101,6 +127,10 @@ def run_lanes(kind, thetas, x0s, out_idx, noise, stds, s_quant, s_low, s_high, m
     y = np.zeros(p)
     w = np.zeros(nw)
     u = np.zeros(m)
+    v_raw = np.zeros(m)
+    u_sat = np.zeros(m)
+    has_fc = np.any(Fc != 0.0)
+    has_bs = np.any(Bs != 0.0)
     xn = np.zeros(n)
     xcn = np.zeros(nc)
     up = np.zeros((L, m))
@@ -122,10 +152,15 @@ def run_lanes(kind, thetas, x0s, out_idx, noise, stds, s_quant, s_low, s_high, m
             x = xs[j]
             for q in range(p):
                 v = x[out_idx[q]]
+                if s_char[q]:  # through the sensor polynomial: noise and steps in volts
+                    v = _polyval(min(max(v, s_xmin[q]), s_xmax[q]) / s_unit[q], s_coef[q])
                 if noisy:
                     v += noise[j, k, q] * stds[q]
                 if s_quant[q] > 0:
                     v = np.round(v / s_quant[q]) * s_quant[q]
+                if s_char[q]:
+                    v = _inverse_characteristic(v, q, s_coef, s_dcoef, s_unit, s_xmin, s_xmax,
+                                                s_grid, s_table)
                 if v < s_low[q]:
                     v = s_low[q]
                 if v > s_high[q]:
@@ -161,13 +196,21 @@ def run_lanes(kind, thetas, x0s, out_idx, noise, stds, s_quant, s_low, s_high, m
                 else:
                     w[i] = yk[meas_idx[i]] - w0[i]
             w[nw - 1] = ref[k] - w0[nw - 1]
+            if k == 0 and has_fc:  # states set from the first sample
+                for i in range(nc):
+                    acc = xc[j, i]
+                    for q in range(nw):
+                        acc += Fc[i, q] * w[q]
+                    xc[j, i] = acc
             for i in range(m):
                 acc = u0c[i]
                 for q in range(nc):
                     acc += Cc[i, q] * xc[j, q]
                 for q in range(nw):
                     acc += Dc[i, q] * w[q]
+                v_raw[i] = acc
                 acc = min(max(acc, cu_min[i]), cu_max[i])
+                u_sat[i] = acc
                 if a_quant > 0:
                     acc = np.round(acc / a_quant) * a_quant
                 u[i] = min(max(acc, a_min[i]), a_max[i])
@@ -175,8 +218,22 @@ def run_lanes(kind, thetas, x0s, out_idx, noise, stds, s_quant, s_low, s_high, m
                 acc = 0.0
                 for q in range(nc):
                     acc += Ac[i, q] * xc[j, q]
-                for q in range(nw):
-                    acc += Bc[i, q] * w[q]
+                if windup[i]:  # conditional integration
+                    inc = 0.0
+                    for q in range(nw):
+                        inc += Bc[i, q] * w[q]
+                    for q in range(m):
+                        push = Cc[q, i] * inc
+                        if (v_raw[q] > cu_max[q] and push > 0) or (v_raw[q] < cu_min[q]
+                                                                    and push < 0):
+                            inc = 0.0
+                    acc += inc
+                else:
+                    for q in range(nw):
+                        acc += Bc[i, q] * w[q]
+                if has_bs:
+                    for q in range(m):
+                        acc += Bs[i, q] * (u_sat[q] - u0c[q])
                 xcn[i] = acc
             for i in range(nc):
                 xc[j, i] = xcn[i]

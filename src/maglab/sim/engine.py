@@ -23,6 +23,7 @@ import numpy as np
 from maglab.errors import ParameterError
 from maglab.linear import equilibrium
 from maglab.linear.forms import EstimatorForm
+from maglab.plants.sensors import INVERSE_GRID, PolynomialPositionSensor
 from maglab.sim.actuators import Actuator, Disturbance, default_actuator
 from maglab.sim.integrate import adaptive_sample, rk4_inplace, rk4_sample
 from maglab.sim.kernels import mechanics, plant_kind, plant_theta, python_rhs
@@ -94,7 +95,8 @@ def simulate(plant, loop: ClosedLoop, reference, *, duration: float | None = Non
         its logged runs start); default the plant's own floor.
     engine : {"auto", "python", "compiled"}
         ``"compiled"`` runs the whole loop in numba (needs ``linear_form()`` on the controller
-        and estimator, a built-in plant and sensors without a nonlinear characteristic);
+        and estimator, a built-in plant and sensors whose characteristic, if any, is a
+        PolynomialPositionSensor);
         ``"auto"`` uses it when possible. Both give the same run.
     """
     if engine not in ("auto", "python", "compiled"):
@@ -135,7 +137,7 @@ def simulate(plant, loop: ClosedLoop, reference, *, duration: float | None = Non
     if engine == "compiled" and whole is None:
         raise ParameterError(
             "simulate: the compiled engine needs a built-in plant, linear_form() on the controller"
-            " and estimator, and sensors without a nonlinear characteristic"
+            " and estimator, and sensors whose characteristic (if any) is a polynomial"
         )
     wall0 = _time.perf_counter()
     if whole is not None and engine != "python":
@@ -306,8 +308,10 @@ def _compiled_ready(plant, loop):
     ctrl, est = loop.controller, loop.estimator
     if not hasattr(ctrl, "linear_form") or (est is not None and not hasattr(est, "linear_form")):
         return None
-    if loop.sensors is not None and any(s.characteristic is not None
-                                        for s in loop.sensors.outputs):
+    if loop.sensors is not None and any(
+            s.characteristic is not None and not isinstance(s.characteristic,
+                                                            PolynomialPositionSensor)
+            for s in loop.sensors.outputs):
         return None
     idx = output_selection(plant)
     if idx is None:
@@ -367,9 +371,11 @@ class KernelInputs:
     """The sensor, estimator and controller arrays of :func:`run_lanes`, in its order."""
 
     stds: np.ndarray
-    sensors: tuple  # stds, s_quant, s_low, s_high
+    sensors: tuple  # stds, s_quant, s_low, s_high, then the characteristics' arrays
     estimator: tuple  # Ae, Be, Le, ce
-    controller: tuple  # Ac, Bc, Cc, Dc, w0, u0c, xc0, cu_min, cu_max, a_min, a_max, a_quant
+    controller: tuple  # Ac, Bc, Cc, Dc, w0, u0c, xc0, Bs, Fc, windup, cu_min, cu_max,
+    #                    a_min, a_max, a_quant
+    actuator: object  # the loop's Actuator (or the plant's default)
 
 
 def kernel_inputs(plant, loop, ready, p: int) -> KernelInputs:
@@ -383,12 +389,31 @@ def kernel_inputs(plant, loop, ready, p: int) -> KernelInputs:
     s_low = np.array([-inf if s.low is None else s.low for s in outs]) if outs else np.full(p, -inf)
     s_high = np.array([inf if s.high is None else s.high for s in outs]) if outs else np.full(
         p, inf)
+    chars = [s.characteristic for s in outs] if outs else [None] * p
+    width = max([len(c.coefficients) for c in chars if c is not None], default=1)
+    s_char = np.array([c is not None for c in chars], dtype=np.bool_)
+    s_coef, s_dcoef = np.zeros((p, width)), np.zeros((p, width))
+    s_unit, s_xmin, s_xmax = np.ones(p), np.zeros(p), np.zeros(p)
+    grids = INVERSE_GRID if s_char.any() else 1
+    s_grid, s_table = np.zeros((p, grids)), np.zeros((p, grids))
+    for q, c in enumerate(chars):
+        if c is None:
+            continue
+        coef = np.asarray(c.coefficients, dtype=float)
+        s_coef[q, :coef.size] = coef
+        deriv = np.polynomial.polynomial.polyder(coef)
+        s_dcoef[q, :deriv.size] = deriv
+        s_unit[q], s_xmin[q], s_xmax[q] = c.position_unit, c.x_min, c.x_max
+        s_grid[q] = np.linspace(c.x_min, c.x_max, grids)  # PolynomialPositionSensor.position
+        s_table[q] = c.voltage(s_grid[q])
+    sensors = (stds, s_quant, s_low, s_high, s_char, s_coef, s_dcoef, s_unit, s_xmin, s_xmax,
+               s_grid, s_table)
     if ef is not None:
         est = (ef.Ae, ef.Be, ef.Le, ef.ce)
     else:
         est = (np.zeros((n, n)), np.zeros((n, m)), np.zeros((n, p)), np.zeros(n))
     actuator = loop.actuator or default_actuator(plant)
-    ctrl = (cf.Ac, cf.Bc, cf.Cc, cf.Dc, cf.w0, cf.u0, cf.xc0, cf.u_min, cf.u_max,
-            actuator.u_min, actuator.u_max, float(actuator.quantum or 0.0))
-    return KernelInputs(stds=stds, sensors=(stds, s_quant, s_low, s_high), estimator=est,
-                        controller=ctrl)
+    ctrl = (cf.Ac, cf.Bc, cf.Cc, cf.Dc, cf.w0, cf.u0, cf.xc0, cf.Bs, cf.Fc, cf.windup,
+            cf.u_min, cf.u_max, actuator.u_min, actuator.u_max, float(actuator.quantum or 0.0))
+    return KernelInputs(stds=stds, sensors=sensors, estimator=est,
+                        controller=ctrl, actuator=actuator)
