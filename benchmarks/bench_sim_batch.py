@@ -13,20 +13,20 @@ rest, with the coil current of its own equilibrium at 10 mm), and its own noise 
 (``rng.spawn``, as ``simulate_batch`` draws it).
 
 (a) ``maglab.sim.simulate_batch`` with 1 and 2 RK4 sub-steps per sample (2 is the default
-    and meets the 0.01 um accuracy of the tests), timed end to end (parameter vectors,
-    equilibria, noise, allocation, the parallel kernel) and the kernel alone
-    (``BatchResult.wall_time``);
+    and meets the 0.01 um accuracy of the tests; 1 is 3.7e-5 um off, also within it), timed
+    end to end (parameter vectors, equilibria, allocation, the worker threads) and its own
+    ``BatchResult.wall_time`` (noise draws and the lanes kernel, in the worker threads);
 (b) the peer measured while planning: a plain vectorised NumPy loop over the batch (every
     array holds one value per run), RK4 with 10 sub-steps per sample, the same KF and LQI
     matrices, the same noise (planning figure: about 2,100 traj-s/s); it runs ``--peer-runs``
     runs (default 1024: NumPy's per-call cost is amortised over wider arrays, and its rate
     still grows beyond that, by about 1.5x at 4096);
-(c) a prototype of the change proposed for ``maglab.sim.batch``: a numba kernel over
-    *lanes* (structure of arrays: each thread advances a chunk of runs in lock step, sample
-    by sample, so that the independent runs fill the CPU's pipelines while one run's RK4
-    stages wait on exp/atan), with the Inteco right-hand side specialised at compile time
-    (no run-time ``kind`` dispatch, no Jacobian partials), recording only position and
-    input. Its positions are checked against (a).
+(c) the prototype that led to maglab's kernel: a numba kernel over *lanes* (each thread
+    advances a chunk of runs in lock step, sample by sample, so that the independent runs
+    fill the CPU's pipelines while one run's RK4 stages wait on exp/atan), written for this
+    one plant and loop (fixed sizes, scalars, no delays, quantization, events or
+    disturbances), recording only position and input: a bound on what hand-specialising
+    buys over maglab's general kernel. Its positions are checked against (a).
 
 The methods are timed round-robin (``--rounds`` rounds, medians), each after a warm-up run.
 Target (issue 4): >= 20,000 traj-s/s on this 2-core machine. ``--profile`` adds the
@@ -487,7 +487,7 @@ def main() -> None:
             t0 = time.perf_counter()
             res = b.maglab(ss)
             record(f"maglab simulate_batch, RK4 x{ss} (end to end)", time.perf_counter() - t0)
-            record(f"maglab simulate_batch, RK4 x{ss} (kernel only)", res.wall_time)
+            record(f"maglab simulate_batch, RK4 x{ss} (noise + kernel)", res.wall_time)
         for ss in (1, 2):
             t0 = time.perf_counter()
             run_lanes(b, b.noise(), ss, args.lane)
