@@ -1,0 +1,100 @@
+"""Monte Carlo over a preset's parameters and the initial position: many runs of one scenario.
+
+Each run draws relative parameter deviations (one standard deviation per named parameter,
+Gaussian) and an initial position offset (uniform), then the whole batch runs in
+:func:`maglab.sim.simulate_batch` (compiled, on every core). The summary gives the fraction
+that kept levitation and the spread of the tracking metrics.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from maglab.errors import ParameterError
+from maglab.experiments.runner import Scenario, build_loop, build_plant
+from maglab.linear import equilibrium
+from maglab.sim import reference_by_name, simulate_batch
+from maglab.sim.references import load_reference
+
+__all__ = ["MonteCarloResult", "monte_carlo", "parse_spread"]
+
+
+def parse_spread(text: str | None) -> dict[str, float]:
+    """``"m=1%,k=2%"`` -> ``{"m": 0.01, "k": 0.02}`` (relative standard deviations)."""
+    out: dict[str, float] = {}
+    for item in filter(None, (s.strip() for s in (text or "").split(","))):
+        name, sep, value = item.partition("=")
+        value = value.strip()
+        scale = 0.01 if value.endswith("%") else 1.0
+        try:
+            rel = float(value.rstrip("%")) * scale
+        except ValueError:
+            rel = float("nan")
+        if not sep or not name.strip() or not (np.isfinite(rel) and rel >= 0):
+            raise ParameterError(
+                f"--spread: {item!r} must read NAME=VALUE% (a relative standard deviation >= 0), "
+                "e.g. m=1%,k=2%"
+            )
+        out[name.strip()] = rel
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class MonteCarloResult:
+    """A batch and what was drawn: ``params`` (N parameter objects), ``x0 (N, n)``."""
+
+    batch: object
+    params: tuple
+    x0: np.ndarray
+
+    def summary(self) -> dict:
+        """Status counts, success fraction, RMS error statistics [m] of the runs that held,
+        simulated trajectory-seconds and the wall time of the compiled batch [s]."""
+        b = self.batch
+        ok = [i for i, s in enumerate(b.status) if s == "ok"]
+        rms = np.array([b.metrics(i)["rms_error"] for i in ok])
+        counts = {s: b.status.count(s) for s in sorted(set(b.status))}
+        stats = ({"mean": float(rms.mean()), "p5": float(np.percentile(rms, 5)),
+                  "median": float(np.median(rms)), "p95": float(np.percentile(rms, 95)),
+                  "max": float(rms.max())} if rms.size else {})
+        return {"runs": b.size, "status_counts": counts, "success_fraction": len(ok) / b.size,
+                "rms_error": stats, "trajectory_seconds": b.trajectory_seconds,
+                "wall_time": b.wall_time}
+
+
+def monte_carlo(scenario: Scenario, *, runs: int, spread: dict[str, float],
+                x0_spread: float = 0.0, substeps: int = 2) -> MonteCarloResult:
+    """``runs`` runs of ``scenario`` with parameters ``p (1 + s z)`` (``z`` standard normal,
+    ``s = spread[name]``) and initial positions ``x0 + U(-x0_spread, x0_spread)`` [m], at rest
+    with the equilibrium current of their own plant; seeded by ``scenario.seed``."""
+    if not (isinstance(runs, int) and runs >= 1):
+        raise ParameterError(f"monte_carlo: runs must be an integer >= 1, got {runs!r}")
+    if not (np.isfinite(x0_spread) and x0_spread >= 0):
+        raise ParameterError(f"monte_carlo: x0 spread must be >= 0 m, got {x0_spread!r}")
+    plant = build_plant(scenario)
+    loop = build_loop(plant, scenario)
+    fields = {f.name for f in dataclasses.fields(plant.params)}
+    for name in spread:
+        value = getattr(plant.params, name, None)
+        if name not in fields or not isinstance(value, float):
+            numeric = sorted(f for f in fields if isinstance(getattr(plant.params, f), float))
+            raise ParameterError(f"--spread: {plant.name} has no parameter {name!r}; it has "
+                                 f"{', '.join(numeric)}")
+    ref = (load_reference(scenario.reference[5:]) if scenario.reference.startswith("file:")
+           else reference_by_name(scenario.reference))
+    rng = np.random.default_rng(scenario.seed)
+    draws = rng.standard_normal((runs, len(spread)))
+    params = tuple(dataclasses.replace(plant.params, **{
+        name: getattr(plant.params, name) * (1.0 + rel * z)
+        for (name, rel), z in zip(spread.items(), row, strict=True)}) for row in draws)
+    start = float(ref(0.0)) if scenario.x0_position is None else scenario.x0_position
+    x0 = np.array([equilibrium(dataclasses.replace(plant, params=p), position=start).x
+                   for p in params])
+    ip = plant.position_index
+    x0[:, ip] += rng.uniform(-x0_spread, x0_spread, runs)
+    batch = simulate_batch(plant, loop, ref, duration=scenario.duration, x0=x0, params=params,
+                           rng=rng, substeps=substeps)
+    return MonteCarloResult(batch=batch, params=params, x0=x0)
