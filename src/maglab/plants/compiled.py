@@ -42,7 +42,8 @@ def kernel_spec(plant) -> tuple[int, np.ndarray] | None:
                 ("full", "single"): INTECO_FULL, ("full", "double"): INTECO_FULL_DOUBLE}[
             (plant.model, plant.coils)]
         theta = [p.m, p.g, p.az, p.Lz, p.L0, p.LI, p.aI, p.bI, p.R, p.k, p.c, p.V_min, p.gap,
-                 p.U_min, p.idle_current, p.drag_area]
+                 p.U_min, p.idle_current, p.drag_area,
+                 p.Lz * p.Lz * math.exp(-p.az * p.gap)]  # e1 e2 = Lz^2 exp(-az gap)
         return kind, np.array(theta, dtype=float)
     if cls is MannaPlant:
         return MANNA, np.array([p.R, p.L, p.M, p.g], dtype=float)
@@ -77,11 +78,11 @@ def _coil_rate(th, Lpos, v, I, U, sign, full):
 @njit(inline="always", error_model="numpy")
 def _inteco_rhs(th, x, u, out, full, double):
     """Eqs (10)/(14) with the force of eq. (25); ``out`` gets ``f(x, u)``."""
-    m, g, az, Lz, gap, I_idle, drag = th[0], th[1], th[2], th[3], th[12], th[14], th[15]
+    m, g, az, Lz, I_idle, drag = th[0], th[1], th[2], th[3], th[14], th[15]
     z, v, I1 = x[0], x[1], x[2]
     I2 = x[3] if double else I_idle
     e1 = Lz * math.exp(-az * z)
-    e2 = Lz * math.exp(-az * (gap - z))
+    e2 = th[16] / e1  # = Lz exp(-az (gap - z)): one division instead of a second exp
     force = 0.5 * az * (e2 * I2 * I2 - e1 * I1 * I1) + m * g
     if full:
         force -= 0.5 * drag * v * abs(v)
