@@ -106,200 +106,257 @@ def run_lanes(kind, thetas, x0s, out_idx, noise, stds, s_quant, s_low, s_high, s
     rec_x = X.shape[1] > 0
     rec_y = Y.shape[1] > 0
     rec_xh = XH.shape[1] > 0
+    has_fc = np.any(Fc != 0.0)
+    has_bs = np.any(Bs != 0.0)
     h = Ts / substeps
-    xs = x0s.copy()
-    xh = xh0s.copy()
-    xc = np.empty((L, nc))
-    u_prev = u_inits.copy()
-    ybuf = np.zeros((L, meas_delay + 1, p))
-    ubuf = np.empty((L, ctrl_delay + 1, m))
+    # structure of arrays: signal index first, lane last, so that every linear operation is
+    # one contiguous loop over the lanes (vectorised by LLVM). Lanes that stop keep being
+    # computed (never recorded): no gathers over a changing set of lanes.
+    xs = np.ascontiguousarray(x0s.T)
+    xh = np.ascontiguousarray(xh0s.T)
+    xhn = np.empty((n, L))
+    xc = np.empty((nc, L))
+    xcn = np.empty((nc, L))
+    u_prev = np.ascontiguousarray(u_inits.T)
+    ybuf = np.zeros((meas_delay + 1, p, L))
+    ubuf = np.empty((ctrl_delay + 1, m, L))
+    wv = np.empty((nw, L))
+    v_raw = np.empty((m, L))
+    u_sat = np.empty((m, L))
+    u = np.empty((m, L))
+    up = np.empty((m, L))
+    inc = np.empty(L)
+    xnext = np.empty((n, L))
+    k1 = np.empty((n, L))
+    k2 = np.empty((n, L))
+    k3 = np.empty((n, L))
+    k4 = np.empty((n, L))
+    tmp = np.empty((n, L))
+    clamp = np.zeros(L, dtype=np.int64)
     since = np.zeros(L, dtype=np.int64)
+    alive = np.ones(L, dtype=np.bool_)
     for j in range(L):
-        xc[j] = xc0
+        for i in range(nc):
+            xc[i, j] = xc0[i]
         for q in range(ctrl_delay + 1):
-            ubuf[j, q] = u_inits[j]
+            for i in range(m):
+                ubuf[q, i, j] = u_inits[j, i]
         k_end[j] = steps
         status[j] = 0
         contact[j] = 0
         n_ev[j] = 0
-    act = np.arange(L)  # the lanes still running, act[:n_act]
-    n_act = L
-    y = np.zeros(p)
-    w = np.zeros(nw)
-    u = np.zeros(m)
-    v_raw = np.zeros(m)
-    u_sat = np.zeros(m)
-    has_fc = np.any(Fc != 0.0)
-    has_bs = np.any(Bs != 0.0)
-    xn = np.zeros(n)
-    xcn = np.zeros(nc)
-    up = np.zeros((L, m))
-    xnext = np.empty((L, n))
-    k1 = np.empty((L, n))
-    k2 = np.empty((L, n))
-    k3 = np.empty((L, n))
-    k4 = np.empty((L, n))
-    tmp = np.empty((L, n))
-    clamp = np.zeros(L, dtype=np.int64)
+    n_alive = L
     ucount = 0
     for k in range(steps):
-        if n_act == 0:
+        if n_alive == 0:
             break
         t = k * Ts
         ucount += 1
-        for a in range(n_act):
-            j = act[a]
-            x = xs[j]
-            for q in range(p):
-                v = x[out_idx[q]]
-                if s_char[q]:  # through the sensor polynomial: noise and steps in volts
-                    v = _polyval(min(max(v, s_xmin[q]), s_xmax[q]) / s_unit[q], s_coef[q])
-                if noisy:
-                    v += noise[j, k, q] * stds[q]
-                if s_quant[q] > 0:
-                    v = np.round(v / s_quant[q]) * s_quant[q]
-                if s_char[q]:
-                    v = _inverse_characteristic(v, q, s_coef, s_dcoef, s_unit, s_xmin, s_xmax,
-                                                s_grid, s_table)
-                if v < s_low[q]:
-                    v = s_low[q]
-                if v > s_high[q]:
-                    v = s_high[q]
-                y[q] = v
-            # measurement delay: the reading of sample max(k - delay, 0)
-            slot = k % (meas_delay + 1)
-            for q in range(p):
-                ybuf[j, slot, q] = y[q]
-            yk = ybuf[j, (k - meas_delay) % (meas_delay + 1) if k >= meas_delay else 0]
-            if has_est:
-                for i in range(n):
-                    acc = ce[i]
-                    for q in range(n):
-                        acc += Ae[i, q] * xh[j, q]
+        # sensors, then the measurement delay: the reading of sample max(k - delay, 0)
+        slot = k % (meas_delay + 1)
+        for q in range(p):
+            row = xs[out_idx[q]]
+            yq = ybuf[slot, q]
+            for j in range(L):
+                yq[j] = row[j]
+            if s_char[q]:  # through the sensor polynomial: noise and steps in volts
+                for j in range(L):
+                    yq[j] = _polyval(min(max(yq[j], s_xmin[q]), s_xmax[q]) / s_unit[q],
+                                     s_coef[q])
+            if noisy:
+                sd = stds[q]
+                for j in range(L):
+                    yq[j] += noise[j, k, q] * sd
+            if s_quant[q] > 0:
+                qq = s_quant[q]
+                for j in range(L):
+                    yq[j] = np.round(yq[j] / qq) * qq
+            if s_char[q]:
+                for j in range(L):
+                    yq[j] = _inverse_characteristic(yq[j], q, s_coef, s_dcoef, s_unit,
+                                                    s_xmin, s_xmax, s_grid, s_table)
+            lo_q, hi_q = s_low[q], s_high[q]
+            for j in range(L):
+                v = yq[j]
+                if v < lo_q:
+                    v = lo_q
+                if v > hi_q:
+                    v = hi_q
+                yq[j] = v
+        yk = ybuf[(k - meas_delay) % (meas_delay + 1) if k >= meas_delay else 0]
+        if has_est:
+            for i in range(n):
+                acc = xhn[i]
+                c0 = ce[i]
+                for j in range(L):
+                    acc[j] = c0
+                for q in range(n):
+                    a = Ae[i, q]
+                    src = xh[q]
+                    for j in range(L):
+                        acc[j] += a * src[j]
+                for q in range(m):
+                    b = Be[i, q]
+                    src = u_prev[q]
+                    for j in range(L):
+                        acc[j] += b * src[j]
+                for q in range(p):
+                    g = Le[i, q]
+                    src = yk[q]
+                    for j in range(L):
+                        acc[j] += g * src[j]
+            xh, xhn = xhn, xh
+        # controller input: selected entries of the true state (0), the estimate (1) or
+        # the measurements (2), then the reference
+        for i in range(nw - 1):
+            src = xs[meas_idx[i]] if meas_src == 0 else (xh[meas_idx[i]] if meas_src == 1
+                                                          else yk[meas_idx[i]])
+            off = w0[i]
+            for j in range(L):
+                wv[i, j] = src[j] - off
+        rk = ref[k] - w0[nw - 1]
+        for j in range(L):
+            wv[nw - 1, j] = rk
+        if k == 0 and has_fc:  # states set from the first sample
+            for i in range(nc):
+                for q in range(nw):
+                    f = Fc[i, q]
+                    for j in range(L):
+                        xc[i, j] += f * wv[q, j]
+        for i in range(m):
+            acc = v_raw[i]
+            c0 = u0c[i]
+            for j in range(L):
+                acc[j] = c0
+            for q in range(nc):
+                a = Cc[i, q]
+                for j in range(L):
+                    acc[j] += a * xc[q, j]
+            for q in range(nw):
+                a = Dc[i, q]
+                for j in range(L):
+                    acc[j] += a * wv[q, j]
+            lo_i, hi_i, alo, ahi = cu_min[i], cu_max[i], a_min[i], a_max[i]
+            for j in range(L):
+                val = min(max(acc[j], lo_i), hi_i)
+                u_sat[i, j] = val
+                if a_quant > 0:
+                    val = np.round(val / a_quant) * a_quant
+                u[i, j] = min(max(val, alo), ahi)
+        for i in range(nc):
+            acc = xcn[i]
+            for j in range(L):
+                acc[j] = 0.0
+            for q in range(nc):
+                a = Ac[i, q]
+                for j in range(L):
+                    acc[j] += a * xc[q, j]
+            if windup[i]:  # conditional integration
+                for j in range(L):
+                    inc[j] = 0.0
+                for q in range(nw):
+                    b = Bc[i, q]
+                    for j in range(L):
+                        inc[j] += b * wv[q, j]
+                for j in range(L):
                     for q in range(m):
-                        acc += Be[i, q] * u_prev[j, q]
+                        push = Cc[q, i] * inc[j]
+                        if (v_raw[q, j] > cu_max[q] and push > 0) or (
+                                v_raw[q, j] < cu_min[q] and push < 0):
+                            inc[j] = 0.0
+                    acc[j] += inc[j]
+            else:
+                for q in range(nw):
+                    b = Bc[i, q]
+                    for j in range(L):
+                        acc[j] += b * wv[q, j]
+            if has_bs:
+                for q in range(m):
+                    b = Bs[i, q]
+                    c0 = u0c[q]
+                    for j in range(L):
+                        acc[j] += b * (u_sat[q, j] - c0)
+        xc, xcn = xcn, xc
+        in_slot = (ucount - 1) % (ctrl_delay + 1)
+        out_slot = ucount % (ctrl_delay + 1)
+        for i in range(m):
+            for j in range(L):
+                ubuf[in_slot, i, j] = u[i, j]
+            ua = ubuf[out_slot, i] if ctrl_delay > 0 else u[i]
+            dki = du[k, i]
+            for j in range(L):
+                up[i, j] = ua[j] + dki
+                u_prev[i, j] = ua[j]
+        for j in range(L):
+            if alive[j]:
+                P[j, k] = xs[ip, j]
+                for i in range(m):
+                    U[j, k, i] = u_prev[i, j]
+                if rec_x:
+                    for i in range(n):
+                        X[j, k, i] = xs[i, j]
+                if rec_y:
                     for q in range(p):
-                        acc += Le[i, q] * yk[q]
-                    xn[i] = acc
-                for i in range(n):
-                    xh[j, i] = xn[i]
+                        Y[j, k, q] = ybuf[slot, q, j]
                 if rec_xh:
                     for i in range(n):
-                        XH[j, k, i] = xn[i]
-            # controller input: selected entries of the true state (0), the estimate (1) or
-            # the measurements (2), then the reference
-            for i in range(nw - 1):
-                if meas_src == 0:
-                    w[i] = x[meas_idx[i]] - w0[i]
-                elif meas_src == 1:
-                    w[i] = xh[j, meas_idx[i]] - w0[i]
-                else:
-                    w[i] = yk[meas_idx[i]] - w0[i]
-            w[nw - 1] = ref[k] - w0[nw - 1]
-            if k == 0 and has_fc:  # states set from the first sample
-                for i in range(nc):
-                    acc = xc[j, i]
-                    for q in range(nw):
-                        acc += Fc[i, q] * w[q]
-                    xc[j, i] = acc
-            for i in range(m):
-                acc = u0c[i]
-                for q in range(nc):
-                    acc += Cc[i, q] * xc[j, q]
-                for q in range(nw):
-                    acc += Dc[i, q] * w[q]
-                v_raw[i] = acc
-                acc = min(max(acc, cu_min[i]), cu_max[i])
-                u_sat[i] = acc
-                if a_quant > 0:
-                    acc = np.round(acc / a_quant) * a_quant
-                u[i] = min(max(acc, a_min[i]), a_max[i])
-            for i in range(nc):
-                acc = 0.0
-                for q in range(nc):
-                    acc += Ac[i, q] * xc[j, q]
-                if windup[i]:  # conditional integration
-                    inc = 0.0
-                    for q in range(nw):
-                        inc += Bc[i, q] * w[q]
-                    for q in range(m):
-                        push = Cc[q, i] * inc
-                        if (v_raw[q] > cu_max[q] and push > 0) or (v_raw[q] < cu_min[q]
-                                                                    and push < 0):
-                            inc = 0.0
-                    acc += inc
-                else:
-                    for q in range(nw):
-                        acc += Bc[i, q] * w[q]
-                if has_bs:
-                    for q in range(m):
-                        acc += Bs[i, q] * (u_sat[q] - u0c[q])
-                xcn[i] = acc
-            for i in range(nc):
-                xc[j, i] = xcn[i]
-            slot = (ucount - 1) % (ctrl_delay + 1)
-            for i in range(m):
-                ubuf[j, slot, i] = u[i]
-            slot = ucount % (ctrl_delay + 1)
-            P[j, k] = x[ip]
-            if rec_x:
-                for i in range(n):
-                    X[j, k, i] = x[i]
-            if rec_y:
-                for q in range(p):
-                    Y[j, k, q] = y[q]
-            for i in range(m):
-                ua = ubuf[j, slot, i] if ctrl_delay > 0 else u[i]
-                U[j, k, i] = ua
-                up[j, i] = ua + du[k, i]
-                u_prev[j, i] = ua
-            for i in range(n):
-                xnext[j, i] = x[i]
-        # RK4 over one sample, each stage over all the running lanes (input held)
+                        XH[j, k, i] = xh[i, j]
+        for i in range(n):
+            for j in range(L):
+                xnext[i, j] = xs[i, j]
+        # RK4 over one sample, each stage over all the lanes (input held)
         dvk = dv[k]
         for _ in range(substeps):
-            for a in range(n_act):
-                j = act[a]
-                rhs(kind, thetas[j], xnext[j], up[j], k1[j])
-                k1[j, iv] += dvk
-            for a in range(n_act):
-                j = act[a]
-                for i in range(n):
-                    tmp[j, i] = xnext[j, i] + 0.5 * h * k1[j, i]
-                rhs(kind, thetas[j], tmp[j], up[j], k2[j])
-                k2[j, iv] += dvk
-            for a in range(n_act):
-                j = act[a]
-                for i in range(n):
-                    tmp[j, i] = xnext[j, i] + 0.5 * h * k2[j, i]
-                rhs(kind, thetas[j], tmp[j], up[j], k3[j])
-                k3[j, iv] += dvk
-            for a in range(n_act):
-                j = act[a]
-                for i in range(n):
-                    tmp[j, i] = xnext[j, i] + h * k3[j, i]
-                rhs(kind, thetas[j], tmp[j], up[j], k4[j])
-                k4[j, iv] += dvk
-                for i in range(n):
-                    xnext[j, i] += (h / 6.0) * (k1[j, i] + 2.0 * k2[j, i] + 2.0 * k3[j, i]
-                                                + k4[j, i])
+            for j in range(L):
+                rhs(kind, thetas[j], xnext[:, j], up[:, j], k1[:, j])
+            for j in range(L):
+                k1[iv, j] += dvk
+            for i in range(n):
+                for j in range(L):
+                    tmp[i, j] = xnext[i, j] + 0.5 * h * k1[i, j]
+            for j in range(L):
+                rhs(kind, thetas[j], tmp[:, j], up[:, j], k2[:, j])
+            for j in range(L):
+                k2[iv, j] += dvk
+            for i in range(n):
+                for j in range(L):
+                    tmp[i, j] = xnext[i, j] + 0.5 * h * k2[i, j]
+            for j in range(L):
+                rhs(kind, thetas[j], tmp[:, j], up[:, j], k3[:, j])
+            for j in range(L):
+                k3[iv, j] += dvk
+            for i in range(n):
+                for j in range(L):
+                    tmp[i, j] = xnext[i, j] + h * k3[i, j]
+            for j in range(L):
+                rhs(kind, thetas[j], tmp[:, j], up[:, j], k4[:, j])
+            for j in range(L):
+                k4[iv, j] += dvk
+            for i in range(n):
+                for j in range(L):
+                    xnext[i, j] += (h / 6.0) * (k1[i, j] + 2.0 * k2[i, j] + 2.0 * k3[i, j]
+                                                + k4[i, j])
+            for j in range(L):
                 c = 0
-                if xnext[j, ip] < lo:
-                    xnext[j, ip] = lo
-                    xnext[j, iv] = 0.0
+                if xnext[ip, j] < lo:
+                    xnext[ip, j] = lo
+                    xnext[iv, j] = 0.0
                     c = -1
-                elif xnext[j, ip] > hi:
-                    xnext[j, ip] = hi
-                    xnext[j, iv] = 0.0
+                elif xnext[ip, j] > hi:
+                    xnext[ip, j] = hi
+                    xnext[iv, j] = 0.0
                     c = 1
                 clamp[j] = c
-        kept = 0
-        for a in range(n_act):
-            j = act[a]
+        for i in range(n):
+            for j in range(L):
+                xs[i, j] = xnext[i, j]
+        for j in range(L):
+            if not alive[j]:
+                continue
             stop = False
             finite = True
             for i in range(n):
-                if not np.isfinite(xnext[j, i]):
+                if not np.isfinite(xnext[i, j]):
                     finite = False
             if not finite:
                 if n_ev[j] < E:
@@ -322,13 +379,9 @@ def run_lanes(kind, thetas, x0s, out_idx, noise, stds, s_quant, s_low, s_high, s
                             n_ev[j] += 1
                         since[j] = k + 1
                     contact[j] = c
-                for i in range(n):
-                    xs[j, i] = xnext[j, i]
                 if contact[j] != 0 and stop_on_loss and (k + 1 - since[j]) >= loss_steps:
                     stop = True
             if stop:
                 k_end[j] = k + 1
-            else:
-                act[kept] = j
-                kept += 1
-        n_act = kept
+                alive[j] = False
+                n_alive -= 1
