@@ -15,7 +15,7 @@ rest, with the coil current of its own equilibrium at 10 mm), and its own noise 
 (a) ``maglab.sim.simulate_batch`` with 1 and 2 RK4 sub-steps per sample (2 is the default
     and meets the 0.01 um accuracy of the tests; 1 is 3.7e-5 um off, also within it), timed
     end to end (parameter vectors, equilibria, allocation, the worker threads) and its own
-    ``BatchResult.wall_time`` (noise draws and the lanes kernel, in the worker threads);
+    ``BatchResult.wall_time`` (the worker threads: equilibria, noise draws, lanes kernel);
 (b) the peer measured while planning: a plain vectorised NumPy loop over the batch (every
     array holds one value per run), RK4 with 10 sub-steps per sample, the same KF and LQI
     matrices, the same noise (planning figure: about 2,100 traj-s/s); it runs ``--peer-runs``
@@ -487,7 +487,7 @@ def main() -> None:
             t0 = time.perf_counter()
             res = b.maglab(ss)
             record(f"maglab simulate_batch, RK4 x{ss} (end to end)", time.perf_counter() - t0)
-            record(f"maglab simulate_batch, RK4 x{ss} (noise + kernel)", res.wall_time)
+            record(f"maglab simulate_batch, RK4 x{ss} (worker threads)", res.wall_time)
         for ss in (1, 2):
             t0 = time.perf_counter()
             run_lanes(b, b.noise(), ss, args.lane)

@@ -119,13 +119,13 @@ def simulate_batch(plant, loop: ClosedLoop, reference, *, duration: float | None
     idx, _, _, meas_src, meas_idx = ready
     if x0 is None and params is None:
         raise ParameterError("simulate_batch: give x0 (N, n) and/or params (N parameter sets)")
-    plants = [plant] if params is None else [dataclasses.replace(plant, params=p)
-                                             for p in params]
-    N = len(plants) if x0 is None else int(np.asarray(x0).shape[0])
-    if params is not None and len(plants) != N:
-        raise ParameterError(f"simulate_batch: {len(plants)} parameter sets for {N} initial states")
-    if len(plants) == 1:
-        plants = plants * N
+    if params is not None:
+        params = list(params)
+    N = len(params) if x0 is None else int(np.asarray(x0).shape[0])
+    if params is not None and len(params) not in (1, N):
+        raise ParameterError(f"simulate_batch: {len(params)} parameter sets for {N} initial states")
+    if params is not None and len(params) == 1:
+        params = params * N
     Ts = float(loop.controller.Ts)
     if duration is None:
         duration = float(getattr(reference, "duration", 5.0))
@@ -134,15 +134,32 @@ def simulate_batch(plant, loop: ClosedLoop, reference, *, duration: float | None
     ip, iv, mass = mechanics(plant)
     lo, hi = plant.position_bounds
     r0 = float(reference(0.0))
-    thetas = np.array([plant_theta(q) for q in plants])
-    ops = [equilibrium(q, position=r0) for q in plants]
-    u_inits = np.array([o.u for o in ops])
-    if x0 is None:
-        x0s = np.array([o.x for o in ops])
-    else:
+    if x0 is not None:
         x0s = np.array(x0, dtype=float)
         if x0s.shape != (N, n):
             raise ParameterError(f"simulate_batch: x0 must have shape (N, {n}), got {x0s.shape}")
+    else:
+        x0s = np.empty((N, n))
+    est_x0 = None if estimator_x0 is None else np.asarray(estimator_x0, dtype=float)
+    theta0 = plant_theta(plant)
+    thetas = np.empty((N, theta0.size))
+    u_inits, xh0s = np.empty((N, m)), np.empty((N, n))
+    shared_op = equilibrium(plant, position=r0) if params is None else None
+
+    def prepare(sl: slice) -> None:
+        """Per-run parameters and equilibria of runs ``sl`` (in the worker, so that this
+        Python work overlaps the other workers' kernels)."""
+        for i in range(sl.start, sl.stop):
+            if params is None:
+                op, thetas[i] = shared_op, theta0
+            else:
+                run_plant = dataclasses.replace(plant, params=params[i])
+                op, thetas[i] = equilibrium(run_plant, position=r0), plant_theta(run_plant)
+            u_inits[i] = op.u
+            if x0 is None:
+                x0s[i] = op.x
+            xh0s[i] = op.x if est_x0 is None else est_x0
+
     refs, dvs, dus = _sampled_signals(loop, reference, steps, Ts, mass, m)
     times = np.arange(steps) * Ts
     pack = kernel_inputs(plant, loop, ready, p)
@@ -152,8 +169,6 @@ def simulate_batch(plant, loop: ClosedLoop, reference, *, duration: float | None
             raise ParameterError("sensor noise needs an rng (numpy.random.default_rng(seed))")
         children = rng.spawn(N)
     has_est = loop.estimator is not None
-    xh0s = (np.array([o.x for o in ops]) if estimator_x0 is None
-            else np.tile(np.asarray(estimator_x0, dtype=float), (N, 1)))
     P = np.empty((N, steps))
     U = np.empty((N, steps, m))
     X = np.empty((N, steps if record_states else 0, n))
@@ -167,6 +182,7 @@ def simulate_batch(plant, loop: ClosedLoop, reference, *, duration: float | None
         """Runs ``start .. start + lane``: their noise, then the lanes kernel (both release
         the GIL, so the worker threads use every core)."""
         sl = slice(start, min(start + lane, N))
+        prepare(sl)
         if children is None:
             noise = np.zeros((sl.stop - start, 0, p))
         else:
