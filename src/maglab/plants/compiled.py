@@ -57,12 +57,16 @@ def kernel_spec(plant) -> tuple[int, np.ndarray] | None:
 # The right-hand sides are ``inline="always"`` with the model switches as constants, so that
 # ``rhs`` compiles to one straight-line body per plant kind (no Jacobian code, no calls): the
 # simulator's RK4 evaluates it 4 times per sub-step and it dominates the loop's cost.
+# The right-hand sides read column ``j`` of ``X (n, L)``, ``U (m, L)`` and row ``j`` of
+# ``TH (L, q)`` and write column ``j`` of ``K (n, L)``: the simulator's lanes call them on its
+# structure-of-arrays state without creating array views (numba would reference-count each).
 @njit(inline="always", error_model="numpy")
-def _coil_rate(th, Lpos, v, I, U, sign, full):
+def _coil_rate(TH, j, Lpos, v, I, U, sign, full):
     """dI/dt of one coil: eq. (14) with the dead zone (13), or eq. (10) when ``full``.
     ``Lpos = Lz exp(-az d)`` at the coil's distance d; ``sign``: +1 lower coil, -1 upper."""
-    az, L0, LI, aI, bI, R, k, c, Vmin, Umin = (th[2], th[4], th[5], th[6], th[7], th[8], th[9],
-                                               th[10], th[11], th[13])
+    az, L0, LI, aI, bI, R, k, c, Vmin, Umin = (TH[j, 2], TH[j, 4], TH[j, 5], TH[j, 6], TH[j, 7],
+                                               TH[j, 8], TH[j, 9], TH[j, 10], TH[j, 11],
+                                               TH[j, 13])
     s = aI * I - bI
     L = L0 + Lpos + LI * math.atan(s)
     N = (k * U + c if U >= Umin else Vmin) - R * I
@@ -76,21 +80,21 @@ def _coil_rate(th, Lpos, v, I, U, sign, full):
 
 
 @njit(inline="always", error_model="numpy")
-def _inteco_rhs(th, x, u, out, full, double):
-    """Eqs (10)/(14) with the force of eq. (25); ``out`` gets ``f(x, u)``."""
-    m, g, az, Lz, I_idle, drag = th[0], th[1], th[2], th[3], th[14], th[15]
-    z, v, I1 = x[0], x[1], x[2]
-    I2 = x[3] if double else I_idle
+def _inteco_rhs(TH, j, X, U, K, full, double):
+    """Eqs (10)/(14) with the force of eq. (25)."""
+    m, g, az, Lz, I_idle, drag = TH[j, 0], TH[j, 1], TH[j, 2], TH[j, 3], TH[j, 14], TH[j, 15]
+    z, v, I1 = X[0, j], X[1, j], X[2, j]
+    I2 = X[3, j] if double else I_idle
     e1 = Lz * math.exp(-az * z)
-    e2 = th[16] / e1  # = Lz exp(-az (gap - z)): one division instead of a second exp
+    e2 = TH[j, 16] / e1  # = Lz exp(-az (gap - z)): one division instead of a second exp
     force = 0.5 * az * (e2 * I2 * I2 - e1 * I1 * I1) + m * g
     if full:
         force -= 0.5 * drag * v * abs(v)
-    out[0] = v
-    out[1] = force / m
-    out[2] = _coil_rate(th, e1, v, I1, u[0], -1.0, full)
+    K[0, j] = v
+    K[1, j] = force / m
+    K[2, j] = _coil_rate(TH, j, e1, v, I1, U[0, j], -1.0, full)
     if double:
-        out[3] = _coil_rate(th, e2, v, I2, u[1], 1.0, full)
+        K[3, j] = _coil_rate(TH, j, e2, v, I2, U[1, j], 1.0, full)
 
 
 @njit(cache=True, error_model="numpy")
@@ -139,12 +143,12 @@ def _inteco_jac(th, x, u, A, full, double):
 
 # ---------------------------------------------------------------------- Manna, AGH
 @njit(inline="always", error_model="numpy")
-def _manna_rhs(th, x, u, out):
-    R, L, M, g = th[0], th[1], th[2], th[3]
-    i, y = x[0], x[1]
-    out[0] = (u[0] - R * i) / L  # seed 003 eq. (3)
-    out[1] = x[2]
-    out[2] = g - i * i / (M * y)
+def _manna_rhs(TH, j, X, U, K):
+    R, L, M, g = TH[j, 0], TH[j, 1], TH[j, 2], TH[j, 3]
+    i, y = X[0, j], X[1, j]
+    K[0, j] = (U[0, j] - R * i) / L  # seed 003 eq. (3)
+    K[1, j] = X[2, j]
+    K[2, j] = g - i * i / (M * y)
 
 
 @njit(cache=True, error_model="numpy")
@@ -159,26 +163,27 @@ def _manna_jac(th, x, A):
 
 
 @njit(inline="always", error_model="numpy")
-def _agh_T(th, x, u):
+def _agh_T(T_rise, T_fall, k, uc, x3, u):
     """The coil's time constant: the slower one while the current falls (Figs 3.3-3.4)."""
-    return th[8] if th[2] * (u[0] + th[3]) < x[2] else th[1]
+    return T_fall if k * (u + uc) < x3 else T_rise
 
 
 @njit(inline="always", error_model="numpy")
-def _agh_rhs(th, x, u, out):
-    m, k, uc, Lc, a, b, g = th[0], th[2], th[3], th[4], th[5], th[6], th[7]
-    T = _agh_T(th, x, u)
-    den = a * x[0] + b
+def _agh_rhs(TH, j, X, U, K):
+    m, k, uc, Lc, a, b, g = TH[j, 0], TH[j, 2], TH[j, 3], TH[j, 4], TH[j, 5], TH[j, 6], TH[j, 7]
+    x1, x2, x3, u = X[0, j], X[1, j], X[2, j], U[0, j]
+    T = _agh_T(TH[j, 1], TH[j, 8], k, uc, x3, u)
+    den = a * x1 + b
     dL = -Lc * a / (den * den)
-    out[0] = x[1]  # seed 000 eqs (3.7)-(3.9)
-    out[1] = g + dL * x[2] * x[2] / (2.0 * m)
-    out[2] = (-x[2] + k * (u[0] + uc)) / T
+    K[0, j] = x2  # seed 000 eqs (3.7)-(3.9)
+    K[1, j] = g + dL * x3 * x3 / (2.0 * m)
+    K[2, j] = (-x3 + k * (u + uc)) / T
 
 
 @njit(cache=True, error_model="numpy")
 def _agh_jac(th, x, u, A):
     m, Lc, a, b = th[0], th[4], th[5], th[6]
-    T = _agh_T(th, x, u)
+    T = _agh_T(th[1], th[8], th[2], th[3], x[2], u[0])
     den = a * x[0] + b
     A[:, :] = 0.0
     A[0, 1] = 1.0
@@ -188,27 +193,28 @@ def _agh_jac(th, x, u, A):
 
 
 @njit(inline="always", error_model="numpy")
-def rhs_inline(kind, th, x, u, out):
-    """``f(x, u)`` of the plant ``kind`` into ``out``, inlined into the caller (the simulator's
-    RK4 stages: no call, the kind's branch is predicted once per stage)."""
+def rhs_inline(kind, TH, j, X, U, K):
+    """``f`` of the plant ``kind`` for lane ``j``: ``K[:, j] = f(X[:, j], U[:, j])`` with the
+    parameters ``TH[j]``, inlined into the caller (the simulator's RK4 stages)."""
     if kind == INTECO:
-        _inteco_rhs(th, x, u, out, False, False)
+        _inteco_rhs(TH, j, X, U, K, False, False)
     elif kind == INTECO_DOUBLE:
-        _inteco_rhs(th, x, u, out, False, True)
+        _inteco_rhs(TH, j, X, U, K, False, True)
     elif kind == INTECO_FULL:
-        _inteco_rhs(th, x, u, out, True, False)
+        _inteco_rhs(TH, j, X, U, K, True, False)
     elif kind == INTECO_FULL_DOUBLE:
-        _inteco_rhs(th, x, u, out, True, True)
+        _inteco_rhs(TH, j, X, U, K, True, True)
     elif kind == AGH:
-        _agh_rhs(th, x, u, out)
+        _agh_rhs(TH, j, X, U, K)
     else:
-        _manna_rhs(th, x, u, out)
+        _manna_rhs(TH, j, X, U, K)
 
 
 @njit(cache=True, error_model="numpy")
 def rhs(kind, th, x, u, out):
-    """``f(x, u)`` of the plant ``kind`` into ``out``."""
-    rhs_inline(kind, th, x, u, out)
+    """``f(x, u)`` of the plant ``kind`` into ``out`` (1-D arrays)."""
+    rhs_inline(kind, th.reshape((1, th.size)), 0, x.reshape((x.size, 1)),
+               u.reshape((u.size, 1)), out.reshape((out.size, 1)))
 
 
 @njit(cache=True, error_model="numpy")

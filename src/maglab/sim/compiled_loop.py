@@ -308,28 +308,28 @@ def run_lanes(kind, thetas, x0s, out_idx, noise, stds, s_quant, s_low, s_high, s
         dvk = dv[k]
         for _ in range(substeps):
             for j in range(L):
-                rhs(kind, thetas[j], xnext[:, j], up[:, j], k1[:, j])
+                rhs(kind, thetas, j, xnext, up, k1)
             for j in range(L):
                 k1[iv, j] += dvk
             for i in range(n):
                 for j in range(L):
                     tmp[i, j] = xnext[i, j] + 0.5 * h * k1[i, j]
             for j in range(L):
-                rhs(kind, thetas[j], tmp[:, j], up[:, j], k2[:, j])
+                rhs(kind, thetas, j, tmp, up, k2)
             for j in range(L):
                 k2[iv, j] += dvk
             for i in range(n):
                 for j in range(L):
                     tmp[i, j] = xnext[i, j] + 0.5 * h * k2[i, j]
             for j in range(L):
-                rhs(kind, thetas[j], tmp[:, j], up[:, j], k3[:, j])
+                rhs(kind, thetas, j, tmp, up, k3)
             for j in range(L):
                 k3[iv, j] += dvk
             for i in range(n):
                 for j in range(L):
                     tmp[i, j] = xnext[i, j] + h * k3[i, j]
             for j in range(L):
-                rhs(kind, thetas[j], tmp[:, j], up[:, j], k4[:, j])
+                rhs(kind, thetas, j, tmp, up, k4)
             for j in range(L):
                 k4[iv, j] += dvk
             for i in range(n):
