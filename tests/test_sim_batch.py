@@ -94,3 +94,15 @@ def test_batch_rejects_bad_chunking(setup, bad):
     with pytest.raises(ParameterError, match=next(iter(bad))):
         simulate_batch(plant, loop, reference_by_name("step"), duration=0.1,
                        x0=np.array([[0.010, 0.0, 0.951]]), rng=np.random.default_rng(0), **bad)
+
+
+def test_recorded_states_are_held_after_a_run_stops(setup):
+    plant, loop = setup
+    x0 = np.array([[0.010, 0.0, 0.951], [0.0265, 0.0, 0.951]])
+    batch = simulate_batch(plant, loop, reference_by_name("step"), duration=1.0, x0=x0,
+                           rng=np.random.default_rng(2), record_states=True)
+    k = int(batch.lengths[1])
+    assert k < batch.time.size and batch.status[1] == "levitation-lost"
+    np.testing.assert_array_equal(batch.states[1, k:], np.broadcast_to(batch.states[1, k - 1],
+                                                                       batch.states[1, k:].shape))
+    np.testing.assert_array_equal(batch.states[:, :, 0], batch.positions)

@@ -43,10 +43,11 @@ class BatchResult:
     positions : (N, steps) ball position of each run [m]; after a run stopped early its last
         value is repeated
     inputs : (N, steps, m)
-    states : (N, steps, n) | None (only with ``record_states=True``)
+    states : (N, steps, n) | None (only with ``record_states=True``; held like ``positions``)
     lengths : (N,) number of samples each run lasted
     status : tuple[str, ...] one of ``ok``, ``levitation-lost``, ``stuck-to-coil``, ``diverged``
-    wall_time : float [s]
+    wall_time : float
+        Wall time of the worker threads (per-run equilibria, noise draws, the kernel) [s]
     """
 
     time: np.ndarray
@@ -215,6 +216,8 @@ def simulate_batch(plant, loop: ClosedLoop, reference, *, duration: float | None
         if k < steps:
             P[i, k:] = P[i, k - 1] if k > 0 else x0s[i, ip]
             U[i, k:] = U[i, k - 1] if k > 0 else u_inits[i]
+            if record_states:
+                X[i, k:] = X[i, k - 1] if k > 0 else x0s[i]
     return BatchResult(time=times, reference=refs, positions=P, inputs=U,
                        states=X if record_states else None, lengths=lengths,
                        status=tuple(labels), wall_time=wall, u_min=pack.actuator.u_min,
