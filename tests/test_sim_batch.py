@@ -88,7 +88,7 @@ def test_batch_does_not_depend_on_lanes_or_workers_and_stopped_lanes_drop_out(se
     np.testing.assert_array_equal(runs[0].positions[4], serial.position)
 
 
-@pytest.mark.parametrize("bad", [{"lane": 0}, {"workers": 0}, {"lane": 2.5}])
+@pytest.mark.parametrize("bad", [{"lane": 0}, {"workers": 0}, {"lane": 2.5}, {"substeps": 0}])
 def test_batch_rejects_bad_chunking(setup, bad):
     plant, loop = setup
     with pytest.raises(ParameterError, match=next(iter(bad))):

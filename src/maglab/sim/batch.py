@@ -104,6 +104,8 @@ def simulate_batch(plant, loop: ClosedLoop, reference, *, duration: float | None
     workers : int, optional
         Worker threads; default the machine's cores.
     """
+    if not (isinstance(substeps, int) and substeps >= 1):
+        raise ParameterError(f"simulate_batch: substeps must be an integer >= 1, got {substeps!r}")
     if not (isinstance(lane, int) and lane >= 1):
         raise ParameterError(f"simulate_batch: lane must be an integer >= 1, got {lane!r}")
     if workers is None:
