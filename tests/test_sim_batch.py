@@ -106,3 +106,47 @@ def test_recorded_states_are_held_after_a_run_stops(setup):
     np.testing.assert_array_equal(batch.states[1, k:], np.broadcast_to(batch.states[1, k - 1],
                                                                        batch.states[1, k:].shape))
     np.testing.assert_array_equal(batch.states[:, :, 0], batch.positions)
+
+
+def test_each_run_uses_its_own_travel_input_bound_and_mass(setup):
+    """A run's plant decides its coil faces (H), its input bound (U_max) and how a force
+    disturbance accelerates it (m): batch run i equals simulate on run i's plant."""
+    from maglab.sim import Disturbance
+
+    plant, loop = setup
+    loop = dataclasses.replace(loop, disturbances=(
+        Disturbance("force", lambda t: 0.05 * (np.asarray(t) >= 0.3)),))
+    p = plant.params
+    params = [dataclasses.replace(p, m=p.m * 1.3), dataclasses.replace(p, U_max=0.5),
+              dataclasses.replace(p, H=p.H * 0.95)]
+    x0 = np.array([[0.010, 0.0, 0.951], [0.010, 0.0, 0.951], [0.031, 0.0, 0.0]])
+    ref = reference_by_name("step")
+    batch = simulate_batch(plant, loop, ref, duration=0.8, x0=x0, params=params,
+                           rng=np.random.default_rng(1))
+    children = np.random.default_rng(1).spawn(3)
+    for i in range(3):
+        serial = simulate(dataclasses.replace(plant, params=params[i]), loop, ref,
+                          duration=0.8, x0=x0[i], rng=children[i])
+        k = serial.time.size
+        assert batch.status[i] == serial.status and batch.lengths[i] == k
+        np.testing.assert_array_equal(batch.positions[i, :k], serial.position)
+    lower_face = dataclasses.replace(plant, params=params[2]).position_bounds[1]
+    assert batch.status[2] == "levitation-lost" and batch.positions[2, -1] == lower_face
+    assert batch.u_max[1, 0] == 0.5 and batch.u_max[0, 0] == plant.input_bounds[1][0]
+
+
+def test_batch_checks_the_loop_like_simulate(setup):
+    from maglab.sim.sensors import OutputSensor, SensorModel
+
+    plant, loop = setup
+    x0 = np.array([[0.010, 0.0, 0.951]])
+    rng = np.random.default_rng(0)
+    with pytest.raises(ParameterError, match="duration must be > 0"):
+        simulate_batch(plant, loop, reference_by_name("step"), duration=-1.0, x0=x0, rng=rng)
+    short = dataclasses.replace(loop, sensors=SensorModel((OutputSensor(1e-5),)))
+    for run in (lambda: simulate_batch(plant, short, reference_by_name("step"), duration=0.1,
+                                       x0=x0, rng=rng),
+                lambda: simulate(plant, short, reference_by_name("step"), duration=0.1,
+                                 rng=rng, engine="compiled")):
+        with pytest.raises(ParameterError, match="SensorModel has 1 outputs, the plant gives 2"):
+            run()

@@ -100,3 +100,21 @@ def test_maglab_estimators_run_compiled_and_route_outputs_by_name(plant, outputs
     assert b.info["engine"] == "compiled-loop"
     np.testing.assert_allclose(b.states, a.states, rtol=1e-9, atol=1e-12)
     assert a.status == "ok" and a.metrics()["rms_error"] < 1e-3
+
+
+def test_compiled_loop_keeps_every_event(plant):
+    """A 10 Hz square wave that pushes the ball onto the coil face 20 times a second: every
+    contact and release is kept (more than the 1000 an early version kept)."""
+    from maglab.experiments.designs import design_controller
+    from maglab.sim.sensors import OutputSensor, SensorModel
+
+    def ref(t):
+        t = np.asarray(t, dtype=float)
+        return np.where((t * 10.0) % 1.0 < 0.5, 0.010, -0.002)
+
+    loop = ClosedLoop(controller=design_controller("lqr-tracking", plant),
+                      sensors=SensorModel((OutputSensor(0.0), OutputSensor(0.0))))
+    tr = simulate(plant, loop, ref, duration=55.0, stop_on_loss=False, engine="compiled")
+    kinds = [e.kind for e in tr.events]
+    assert len(kinds) > 1000 and kinds.count("contact-coil") == 550
+    assert tr.events[-1].t > 54.9

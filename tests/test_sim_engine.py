@@ -240,3 +240,20 @@ def test_stabilization_zone_bisection_brackets_the_survival_limit():
         x0[0] = 0.010 + zone.down + 4e-4
         tr = simulate(plant, ClosedLoop(controller=ctrl), Constant(0.010, duration=0.6), x0=x0)
         assert tr.status != "ok" or abs(tr.position[-1] - 0.010) > 1e-4
+
+
+def test_compiled_right_hand_side_takes_strided_arrays():
+    """``maglab.plants.compiled.f``/``rhs`` accept views with strides (a column of a state
+    history), as the plant's own ``f`` does."""
+    from maglab.plants.compiled import f as compiled_f
+    from maglab.plants.compiled import kernel_spec, rhs
+
+    plant = get_plant("inteco-rig")
+    kind, theta = kernel_spec(plant)
+    states = np.array([[0.010, 0.011], [0.0, 0.01], [0.95, 0.9]])
+    u = np.array([[0.4, 0.0], [0.5, 0.0]])[:, 0]
+    out = np.zeros((3, 2))
+    rhs(kind, theta, states[:, 1], u[:1], out[:, 1])
+    np.testing.assert_allclose(out[:, 1], plant.f(states[:, 1], u[:1]), rtol=1e-12)
+    np.testing.assert_allclose(compiled_f(kind, theta, states[:, 0], u[:1]),
+                               plant.f(states[:, 0], u[:1]), rtol=1e-12)

@@ -212,9 +212,13 @@ def rhs_inline(kind, TH, j, X, U, K):
 
 @njit(cache=True, error_model="numpy")
 def rhs(kind, th, x, u, out):
-    """``f(x, u)`` of the plant ``kind`` into ``out`` (1-D arrays)."""
-    rhs_inline(kind, th.reshape((1, th.size)), 0, x.reshape((x.size, 1)),
-               u.reshape((u.size, 1)), out.reshape((out.size, 1)))
+    """``f(x, u)`` of the plant ``kind`` into ``out`` (1-D arrays, any strides)."""
+    K = np.empty((out.size, 1))
+    rhs_inline(kind, np.ascontiguousarray(th).reshape((1, th.size)), 0,
+               np.ascontiguousarray(x).reshape((x.size, 1)),
+               np.ascontiguousarray(u).reshape((u.size, 1)), K)
+    for i in range(out.size):
+        out[i] = K[i, 0]
 
 
 @njit(cache=True, error_model="numpy")

@@ -22,8 +22,16 @@ import numpy as np
 
 from maglab.errors import ParameterError
 from maglab.linear import equilibrium
+from maglab.sim.actuators import default_actuator
 from maglab.sim.compiled_loop import run_lanes
-from maglab.sim.engine import ClosedLoop, _compiled_ready, _sampled_signals, kernel_inputs
+from maglab.sim.engine import (
+    ClosedLoop,
+    _compiled_ready,
+    check_loop,
+    force_accelerations,
+    kernel_inputs,
+    sampled_inputs,
+)
 from maglab.sim.kernels import mechanics, plant_kind, plant_theta
 from maglab.sim.metrics import tracking_metrics
 
@@ -46,6 +54,7 @@ class BatchResult:
     states : (N, steps, n) | None (only with ``record_states=True``; held like ``positions``)
     lengths : (N,) number of samples each run lasted
     status : tuple[str, ...] one of ``ok``, ``levitation-lost``, ``stuck-to-coil``, ``diverged``
+    u_min, u_max : (N, m) each run's actuator bounds
     wall_time : float
         Wall time of the worker threads (per-run equilibria, noise draws, the kernel) [s]
     """
@@ -75,7 +84,7 @@ class BatchResult:
         """Tracking metrics of run ``i`` (over the samples it lasted)."""
         k = int(self.lengths[i])
         return tracking_metrics(self.time[:k], self.positions[i, :k], self.reference[:k],
-                                self.inputs[i, :k], u_min=self.u_min, u_max=self.u_max)
+                                self.inputs[i, :k], u_min=self.u_min[i], u_max=self.u_max[i])
 
     def success_fraction(self) -> float:
         return float(np.mean([s == "ok" for s in self.status]))
@@ -129,9 +138,7 @@ def simulate_batch(plant, loop: ClosedLoop, reference, *, duration: float | None
         raise ParameterError(f"simulate_batch: {len(params)} parameter sets for {N} initial states")
     if params is not None and len(params) == 1:
         params = params * N
-    Ts = float(loop.controller.Ts)
-    if duration is None:
-        duration = float(getattr(reference, "duration", 5.0))
+    Ts, duration = check_loop(plant, loop, reference, duration, who="simulate_batch")
     steps = int(round(duration / Ts))
     n, m, p = len(plant.states), len(plant.inputs), len(plant.outputs)
     ip, iv, mass = mechanics(plant)
@@ -144,9 +151,17 @@ def simulate_batch(plant, loop: ClosedLoop, reference, *, duration: float | None
     else:
         x0s = np.empty((N, n))
     est_x0 = None if estimator_x0 is None else np.asarray(estimator_x0, dtype=float)
+    refs, forces, dus = sampled_inputs(loop, reference, steps, Ts, m)
     theta0 = plant_theta(plant)
     thetas = np.empty((N, theta0.size))
     u_inits, xh0s = np.empty((N, m)), np.empty((N, n))
+    # what each run's own plant decides: its travel, its actuator bounds, its mass
+    los, his = np.full(N, float(lo)), np.full(N, float(hi))
+    actuator0 = loop.actuator or default_actuator(plant)
+    a_mins, a_maxs = np.tile(actuator0.u_min, (N, 1)), np.tile(actuator0.u_max, (N, 1))
+    per_run_dv = bool(forces) and params is not None
+    dvs = (np.empty((N, steps)) if per_run_dv
+           else force_accelerations(forces, mass, steps)[None, :])
     shared_op = equilibrium(plant, position=r0) if params is None else None
 
     def prepare(sl: slice) -> None:
@@ -158,12 +173,17 @@ def simulate_batch(plant, loop: ClosedLoop, reference, *, duration: float | None
             else:
                 run_plant = dataclasses.replace(plant, params=params[i])
                 op, thetas[i] = equilibrium(run_plant, position=r0), plant_theta(run_plant)
+                los[i], his[i] = run_plant.position_bounds
+                if loop.actuator is None:
+                    run_actuator = default_actuator(run_plant)
+                    a_mins[i], a_maxs[i] = run_actuator.u_min, run_actuator.u_max
+                if per_run_dv:
+                    dvs[i] = force_accelerations(forces, mechanics(run_plant)[2], steps)
             u_inits[i] = op.u
             if x0 is None:
                 x0s[i] = op.x
             xh0s[i] = op.x if est_x0 is None else est_x0
 
-    refs, dvs, dus = _sampled_signals(loop, reference, steps, Ts, mass, m)
     times = np.arange(steps) * Ts
     pack = kernel_inputs(plant, loop, ready, p)
     children = None
@@ -194,8 +214,10 @@ def simulate_batch(plant, loop: ClosedLoop, reference, *, duration: float | None
                 child.standard_normal(out=noise[i])
         run_lanes(kind, thetas[sl], x0s[sl], idx, noise, *pack.sensors,
                   int(loop.measurement_delay), has_est, xh0s[sl], *pack.estimator, meas_src,
-                  meas_idx, *pack.controller, int(loop.control_delay), u_inits[sl], refs, dvs,
-                  dus, Ts, int(substeps), ip, iv, float(lo), float(hi), bool(stop_on_loss),
+                  meas_idx, *pack.controller, a_mins[sl], a_maxs[sl],
+                  float(pack.actuator.quantum or 0.0), int(loop.control_delay), u_inits[sl],
+                  refs, dvs[sl] if per_run_dv else dvs, dus, Ts, int(substeps), ip, iv,
+                  los[sl], his[sl], bool(stop_on_loss),
                   max(1, int(round(loss_time / Ts))), P[sl], U[sl], X[sl], Y[sl], XH[sl],
                   ev_t[sl], ev_code[sl], lengths[sl], status[sl], contacts[sl], n_ev[sl])
 
@@ -222,5 +244,4 @@ def simulate_batch(plant, loop: ClosedLoop, reference, *, duration: float | None
                 X[i, k:] = X[i, k - 1] if k > 0 else x0s[i]
     return BatchResult(time=times, reference=refs, positions=P, inputs=U,
                        states=X if record_states else None, lengths=lengths,
-                       status=tuple(labels), wall_time=wall, u_min=pack.actuator.u_min,
-                       u_max=pack.actuator.u_max)
+                       status=tuple(labels), wall_time=wall, u_min=a_mins, u_max=a_maxs)

@@ -85,9 +85,10 @@ def run_lanes(kind, thetas, x0s, out_idx, noise, stds, s_quant, s_low, s_high, s
     ``x+ = Ae x + Be u + Le y + ce``, the controller form
     (:class:`maglab.linear.forms.ControllerForm`: ``Ac``, ``Bc``, ``Cc``, ``Dc``, ``Bs``,
     ``Fc``, ``windup`` on ``w = [selected signals - w0[:-1], r - w0[-1]]``,
-    ``u = u0c + Cc xc + Dc w`` clipped to ``cu_*``), the actuator (clip ``a_*``, quantum
+    ``u = u0c + Cc xc + Dc w`` clipped to ``cu_*``), the actuator (clip ``a_*`` ``(L, m)``, quantum
     ``a_quant``), the delays, ``ref``/``dv``/``du`` per sample, RK4
-    with ``substeps`` per sample ``Ts`` and contact at ``lo``/``hi`` on state ``ip``.
+    with ``substeps`` per sample ``Ts`` and contact at ``lo[l]``/``hi[l]`` on state ``ip``;
+    ``dv`` ``(1 or L, steps)`` the disturbance acceleration (shared or per lane).
 
     Outputs per lane: ``P[l, k]`` position and ``U[l, k]`` applied input at every sample;
     ``X``, ``Y``, ``XH`` states, measurements and estimates when their second axis is
@@ -236,13 +237,13 @@ def run_lanes(kind, thetas, x0s, out_idx, noise, stds, s_quant, s_low, s_high, s
                 a = Dc[i, q]
                 for j in range(L):
                     acc[j] += a * wv[q, j]
-            lo_i, hi_i, alo, ahi = cu_min[i], cu_max[i], a_min[i], a_max[i]
+            lo_i, hi_i = cu_min[i], cu_max[i]
             for j in range(L):
                 val = min(max(acc[j], lo_i), hi_i)
                 u_sat[i, j] = val
                 if a_quant > 0:
                     val = np.round(val / a_quant) * a_quant
-                u[i, j] = min(max(val, alo), ahi)
+                u[i, j] = min(max(val, a_min[j, i]), a_max[j, i])
         for i in range(nc):
             acc = xcn[i]
             for j in range(L):
@@ -305,45 +306,45 @@ def run_lanes(kind, thetas, x0s, out_idx, noise, stds, s_quant, s_low, s_high, s
             for j in range(L):
                 xnext[i, j] = xs[i, j]
         # RK4 over one sample, each stage over all the lanes (input held)
-        dvk = dv[k]
+        shared_dv = dv.shape[0] == 1
         for _ in range(substeps):
             for j in range(L):
                 rhs(kind, thetas, j, xnext, up, k1)
             for j in range(L):
-                k1[iv, j] += dvk
+                k1[iv, j] += dv[0 if shared_dv else j, k]
             for i in range(n):
                 for j in range(L):
                     tmp[i, j] = xnext[i, j] + 0.5 * h * k1[i, j]
             for j in range(L):
                 rhs(kind, thetas, j, tmp, up, k2)
             for j in range(L):
-                k2[iv, j] += dvk
+                k2[iv, j] += dv[0 if shared_dv else j, k]
             for i in range(n):
                 for j in range(L):
                     tmp[i, j] = xnext[i, j] + 0.5 * h * k2[i, j]
             for j in range(L):
                 rhs(kind, thetas, j, tmp, up, k3)
             for j in range(L):
-                k3[iv, j] += dvk
+                k3[iv, j] += dv[0 if shared_dv else j, k]
             for i in range(n):
                 for j in range(L):
                     tmp[i, j] = xnext[i, j] + h * k3[i, j]
             for j in range(L):
                 rhs(kind, thetas, j, tmp, up, k4)
             for j in range(L):
-                k4[iv, j] += dvk
+                k4[iv, j] += dv[0 if shared_dv else j, k]
             for i in range(n):
                 for j in range(L):
                     xnext[i, j] += (h / 6.0) * (k1[i, j] + 2.0 * k2[i, j] + 2.0 * k3[i, j]
                                                 + k4[i, j])
             for j in range(L):
                 c = 0
-                if xnext[ip, j] < lo:
-                    xnext[ip, j] = lo
+                if xnext[ip, j] < lo[j]:
+                    xnext[ip, j] = lo[j]
                     xnext[iv, j] = 0.0
                     c = -1
-                elif xnext[ip, j] > hi:
-                    xnext[ip, j] = hi
+                elif xnext[ip, j] > hi[j]:
+                    xnext[ip, j] = hi[j]
                     xnext[iv, j] = 0.0
                     c = 1
                 clamp[j] = c

@@ -105,14 +105,7 @@ def simulate(plant, loop: ClosedLoop, reference, *, duration: float | None = Non
         raise ParameterError(f"simulate: unknown method {method!r}; allowed: {SIM_METHODS}")
     if not (isinstance(substeps, int) and substeps >= 1):
         raise ParameterError(f"simulate: substeps must be an integer >= 1, got {substeps!r}")
-    ctrl, est = loop.controller, loop.estimator
-    Ts = float(ctrl.Ts)
-    if est is not None and abs(float(est.Ts) - Ts) > 1e-12:
-        raise ParameterError(f"estimator Ts = {est.Ts} s differs from controller Ts = {Ts} s")
-    if duration is None:
-        duration = float(getattr(reference, "duration", 5.0))
-    if not (np.isfinite(duration) and duration > 0):
-        raise ParameterError(f"simulate: duration must be > 0, got {duration!r}")
+    Ts, duration = check_loop(plant, loop, reference, duration, who="simulate")
     steps = int(round(duration / Ts))
     n, m = len(plant.states), len(plant.inputs)
     ip, iv, mass = mechanics(plant)
@@ -165,6 +158,31 @@ def simulate(plant, loop: ClosedLoop, reference, *, duration: float | None = Non
     )
 
 
+def check_loop(plant, loop: ClosedLoop, reference, duration, *, who: str):
+    """``(Ts, duration)`` after the checks every engine needs: the estimator runs at the
+    controller's period, the duration is positive (default the reference's), the sensor model
+    has one sensor per plant output."""
+    ctrl, est = loop.controller, loop.estimator
+    Ts = float(ctrl.Ts)
+    if est is not None and abs(float(est.Ts) - Ts) > 1e-12:
+        raise ParameterError(f"estimator Ts = {est.Ts} s differs from controller Ts = {Ts} s")
+    if duration is None:
+        duration = float(getattr(reference, "duration", 5.0))
+    try:
+        duration = float(duration)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{who}: duration must be a number of seconds, got {duration!r}")\
+            from None
+    if not (np.isfinite(duration) and duration > 0):
+        raise ParameterError(f"{who}: duration must be > 0, got {duration!r}")
+    p = len(plant.outputs)
+    if loop.sensors is not None and len(loop.sensors.outputs) != p:
+        raise ParameterError(
+            f"SensorModel has {len(loop.sensors.outputs)} outputs, the plant gives {p}"
+        )
+    return Ts, duration
+
+
 _WHERE = {-1: "coil", 1: "floor"}
 
 
@@ -206,16 +224,31 @@ def _routing(plant, loop):
 def _sampled_signals(loop, reference, steps: int, Ts: float, mass: float, m: int):
     """``(r, dv, du)`` at every sample: the reference [m], the disturbance acceleration
     [m/s^2] and the input disturbances ``(steps, m)``."""
+    refs, forces, dus = sampled_inputs(loop, reference, steps, Ts, m)
+    return refs, force_accelerations(forces, mass, steps), dus
+
+
+def sampled_inputs(loop, reference, steps: int, Ts: float, m: int):
+    """``(r, forces, du)``: the reference [m], the force disturbance signals [N] (a list, in
+    the loop's order) and the input disturbances ``(steps, m)`` at every sample."""
     times = np.arange(steps) * Ts
     refs = _sampled(reference, times, "reference")
-    dvs, dus = np.zeros(steps), np.zeros((steps, m))
+    forces, dus = [], np.zeros((steps, m))
     for d in loop.disturbances:
         values = _sampled(d.signal, times, "disturbance")
         if d.kind == "force":
-            dvs += values / mass
+            forces.append(values)
         else:
             dus[:, d.index] += values
-    return refs, dvs, dus
+    return refs, forces, dus
+
+
+def force_accelerations(forces, mass: float, steps: int) -> np.ndarray:
+    """The velocity-derivative disturbance ``sum F / mass`` [m/s^2] of the force signals."""
+    dvs = np.zeros(steps)
+    for values in forces:
+        dvs += values / mass
+    return dvs
 
 
 def _sampled(fun, times: np.ndarray, what: str) -> np.ndarray:
@@ -321,6 +354,19 @@ def _compiled_ready(plant, loop):
     if cform is None or (est is not None and eform is None):
         return None
     est_idx, src, ctrl_idx = _routing(plant, loop)
+    n, m = len(plant.states), len(plant.inputs)
+    if cform.Dc.shape != (m, ctrl_idx.size + 1):
+        raise ParameterError(
+            f"the controller's linear form maps {cform.Dc.shape[1]} signals to "
+            f"{cform.Dc.shape[0]} inputs; {plant.name} needs {ctrl_idx.size} measured signals "
+            f"and the reference to {m} inputs"
+        )
+    if eform is not None and (eform.Ae.shape != (n, n) or eform.Be.shape != (n, m)
+                              or eform.Le.shape != (n, est_idx.size)):
+        raise ParameterError(
+            f"the estimator's linear form has Ae {eform.Ae.shape}, Be {eform.Be.shape}, Le "
+            f"{eform.Le.shape}; {plant.name} needs ({n}, {n}), ({n}, {m}), ({n}, {est_idx.size})"
+        )
     if eform is not None:  # estimator gain on the plant's full output vector
         Le = np.zeros((eform.Le.shape[0], idx.size))
         Le[:, est_idx] = eform.Le
@@ -348,15 +394,18 @@ def _run_compiled(plant, loop, ready, x, est_x0, op0, refs, dvs, dus, rng, Ts, s
     P, U = np.empty((1, steps)), np.empty((1, steps, m))
     X, Y, XH = np.empty((1, steps, n)), np.empty((1, steps, p)), np.empty(
         (1, steps if est is not None else 0, n))
-    ev_t, ev_code = np.zeros((1, 1000)), np.zeros((1, 1000), dtype=np.int64)
+    room = 2 * steps + 1  # at most two events per sample (a release and a contact)
+    ev_t, ev_code = np.zeros((1, room)), np.zeros((1, room), dtype=np.int64)
     k_end, st, contact, n_ev = (np.zeros(1, dtype=np.int64) for _ in range(4))
     run_lanes(
         plant_kind(plant), plant_theta(plant)[None, :], np.asarray(x, dtype=float)[None, :],
         idx, noise, *pack.sensors, int(loop.measurement_delay), est is not None,
         np.asarray(est_x0, dtype=float)[None, :], *pack.estimator, meas_src, meas_idx,
-        *pack.controller, int(loop.control_delay), np.asarray(op0.u, dtype=float)[None, :],
-        refs, dvs, dus, Ts, int(substeps), ip, iv, float(lo), float(hi), bool(stop_on_loss),
-        int(loss_steps), P, U, X, Y, XH, ev_t, ev_code, k_end, st, contact, n_ev)
+        *pack.controller, pack.actuator.u_min[None, :], pack.actuator.u_max[None, :],
+        float(pack.actuator.quantum or 0.0), int(loop.control_delay),
+        np.asarray(op0.u, dtype=float)[None, :], refs, dvs[None, :], dus, Ts, int(substeps), ip,
+        iv, np.array([float(lo)]), np.array([float(hi)]), bool(stop_on_loss), int(loss_steps),
+        P, U, X, Y, XH, ev_t, ev_code, k_end, st, contact, n_ev)
     k = int(k_end[0])
     events = [Event(float(ev_t[0, i]), EVENT_CODES[int(ev_code[0, i])],
                     "non-finite state" if ev_code[0, i] == 9 else "") for i in range(n_ev[0])]
@@ -373,8 +422,7 @@ class KernelInputs:
     stds: np.ndarray
     sensors: tuple  # stds, s_quant, s_low, s_high, then the characteristics' arrays
     estimator: tuple  # Ae, Be, Le, ce
-    controller: tuple  # Ac, Bc, Cc, Dc, w0, u0c, xc0, Bs, Fc, windup, cu_min, cu_max,
-    #                    a_min, a_max, a_quant
+    controller: tuple  # Ac, Bc, Cc, Dc, w0, u0c, xc0, Bs, Fc, windup, cu_min, cu_max
     actuator: object  # the loop's Actuator (or the plant's default)
 
 
@@ -414,6 +462,6 @@ def kernel_inputs(plant, loop, ready, p: int) -> KernelInputs:
         est = (np.zeros((n, n)), np.zeros((n, m)), np.zeros((n, p)), np.zeros(n))
     actuator = loop.actuator or default_actuator(plant)
     ctrl = (cf.Ac, cf.Bc, cf.Cc, cf.Dc, cf.w0, cf.u0, cf.xc0, cf.Bs, cf.Fc, cf.windup,
-            cf.u_min, cf.u_max, actuator.u_min, actuator.u_max, float(actuator.quantum or 0.0))
+            cf.u_min, cf.u_max)
     return KernelInputs(stds=stds, sensors=sensors, estimator=est,
                         controller=ctrl, actuator=actuator)
