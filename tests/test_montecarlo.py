@@ -54,3 +54,26 @@ def test_batch_command_json_and_errors(capsys):
     assert main(["batch", "--runs", "4", "--spread", "q=1%"]) == 2
     err = capsys.readouterr().err
     assert "no parameter 'q'" in err and len(err.strip().splitlines()) == 1
+
+
+def test_monte_carlo_explains_what_it_cannot_run():
+    with pytest.raises(ParameterError, match="given twice"):
+        parse_spread("m=1%,m=2%")
+    sc = Scenario(controller="lqi", estimator="kf", reference="step", duration=0.2, seed=0)
+    with pytest.raises(ParameterError, match="smaller spread"):
+        monte_carlo(sc, runs=50, spread={"m": 1.5})
+    with pytest.raises(ParameterError, match="maglab simulate"):
+        monte_carlo(Scenario(controller="mpc", estimator="kf", reference="step", duration=0.2),
+                    runs=2, spread={})
+
+
+def test_monte_carlo_x0_position_uses_the_design_current():
+    sc = Scenario(controller="lqi", estimator="kf", reference="step", duration=0.2,
+                  x0_position=0.011, seed=0)
+    r = monte_carlo(sc, runs=3, spread={"k": 0.02})
+    assert np.all(r.x0[:, 0] == 0.011) and np.all(r.x0[:, 1] == 0.0)
+    from maglab.linear import equilibrium
+    from maglab.plants import get_plant
+
+    base = equilibrium(get_plant("inteco-rig"), position=0.010).x[2]
+    assert np.all(np.abs(r.x0[:, 2] - base) < 0.05 * base)

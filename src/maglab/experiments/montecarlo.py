@@ -14,9 +14,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from maglab.errors import ParameterError
+from maglab.experiments.designs import recipe_for
 from maglab.experiments.runner import Scenario, build_loop, build_plant
 from maglab.linear import equilibrium
 from maglab.sim import reference_by_name, simulate_batch
+from maglab.sim.engine import _compiled_ready
 from maglab.sim.references import load_reference
 
 __all__ = ["MonteCarloResult", "monte_carlo", "parse_spread"]
@@ -38,6 +40,8 @@ def parse_spread(text: str | None) -> dict[str, float]:
                 f"--spread: {item!r} must read NAME=VALUE% (a relative standard deviation >= 0), "
                 "e.g. m=1%,k=2%"
             )
+        if name.strip() in out:
+            raise ParameterError(f"--spread: {name.strip()!r} is given twice")
         out[name.strip()] = rel
     return out
 
@@ -68,14 +72,22 @@ class MonteCarloResult:
 def monte_carlo(scenario: Scenario, *, runs: int, spread: dict[str, float],
                 x0_spread: float = 0.0, substeps: int = 2) -> MonteCarloResult:
     """``runs`` runs of ``scenario`` with parameters ``p (1 + s z)`` (``z`` standard normal,
-    ``s = spread[name]``) and initial positions ``x0 + U(-x0_spread, x0_spread)`` [m], at rest
-    with the equilibrium current of their own plant; seeded by ``scenario.seed``."""
+    ``s = spread[name]``) and initial positions ``x0 + U(-x0_spread, x0_spread)`` [m] at rest
+    (``x0``: each run's equilibrium at the reference's start, or ``scenario.x0_position``
+    with the current of the design point); the estimator starts at the nominal plant's
+    equilibrium. Seeded by ``scenario.seed``."""
     if not (isinstance(runs, int) and runs >= 1):
         raise ParameterError(f"monte_carlo: runs must be an integer >= 1, got {runs!r}")
     if not (np.isfinite(x0_spread) and x0_spread >= 0):
         raise ParameterError(f"monte_carlo: x0 spread must be >= 0 m, got {x0_spread!r}")
     plant = build_plant(scenario)
     loop = build_loop(plant, scenario)
+    if _compiled_ready(plant, loop) is None:
+        raise ParameterError(
+            f"batch: {scenario.controller} with {scenario.estimator} does not run in the compiled "
+            "loop (MPC, the scheduled PID, EKF and UKF are not linear); run such cases one at a "
+            "time with `maglab simulate`"
+        )
     fields = {f.name for f in dataclasses.fields(plant.params)}
     for name in spread:
         value = getattr(plant.params, name, None)
@@ -87,14 +99,28 @@ def monte_carlo(scenario: Scenario, *, runs: int, spread: dict[str, float],
            else reference_by_name(scenario.reference))
     rng = np.random.default_rng(scenario.seed)
     draws = rng.standard_normal((runs, len(spread)))
-    params = tuple(dataclasses.replace(plant.params, **{
-        name: getattr(plant.params, name) * (1.0 + rel * z)
-        for (name, rel), z in zip(spread.items(), row, strict=True)}) for row in draws)
-    start = float(ref(0.0)) if scenario.x0_position is None else scenario.x0_position
+    params = []
+    for i, row in enumerate(draws):
+        values = {name: getattr(plant.params, name) * (1.0 + rel * z)
+                  for (name, rel), z in zip(spread.items(), row, strict=True)}
+        try:
+            params.append(dataclasses.replace(plant.params, **values))
+        except ParameterError as err:
+            drawn = ", ".join(f"{k} = {v:.6g}" for k, v in values.items())
+            raise ParameterError(f"--spread: run {i} drew {drawn}, which {plant.name} rejects "
+                                 f"({err}); use a smaller spread") from None
+    # at rest; without x0_position at each run's own equilibrium at the reference's start,
+    # with it at that position with the current of the design point (as `maglab simulate`)
+    design = recipe_for(plant).position if scenario.position is None else scenario.position
+    start = float(ref(0.0)) if scenario.x0_position is None else design
     x0 = np.array([equilibrium(dataclasses.replace(plant, params=p), position=start).x
                    for p in params])
     ip = plant.position_index
+    if scenario.x0_position is not None:
+        x0[:, ip] = scenario.x0_position
     x0[:, ip] += rng.uniform(-x0_spread, x0_spread, runs)
+    # the estimator starts where the nominal plant would rest: it does not know the draw
+    est_x0 = equilibrium(plant, position=float(ref(0.0))).x
     batch = simulate_batch(plant, loop, ref, duration=scenario.duration, x0=x0, params=params,
-                           rng=rng, substeps=substeps)
-    return MonteCarloResult(batch=batch, params=params, x0=x0)
+                           rng=rng, substeps=substeps, estimator_x0=est_x0)
+    return MonteCarloResult(batch=batch, params=tuple(params), x0=x0)
