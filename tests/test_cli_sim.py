@@ -26,6 +26,7 @@ def test_simulate_json_contract(capsys, tmp_path):
                 "saturation_fraction"):
         assert key in data["metrics"]
     assert data["metrics"]["rms_error"] < 1e-3
+    assert data["engine"] == "compiled-loop" and data["wall_time"] > 0
     assert any(f.endswith(".mat") for f in data["files"])
     assert all(Path(f).exists() for f in data["files"])
 

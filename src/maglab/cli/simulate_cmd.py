@@ -94,6 +94,7 @@ def register(app: typer.Typer, console) -> None:
         payload = {"plant": result.plant, "controller": sc.controller,
                    "estimator": sc.estimator, "reference": sc.reference, "status": tr.status,
                    "metrics": tr.metrics(), "events": [e.as_dict() for e in tr.events],
+                   "engine": tr.info["engine"], "wall_time": tr.info["wall_time"],
                    "files": files}
         if as_json:
             print(dump_json(payload))
