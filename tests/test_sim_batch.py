@@ -69,7 +69,7 @@ def test_batch_needs_linear_forms_and_inputs(setup):
 
 
 def test_batch_does_not_depend_on_lanes_or_workers_and_stopped_lanes_drop_out(setup):
-    """Runs that stop (run 1 falls) leave the lock step without touching the others: every
+    """Runs that stop (run 1 falls) stop being recorded without touching the others: every
     chunking gives the same bits, and each run equals its serial run."""
     plant, loop = setup
     x0 = np.array([[0.010, 0.0, 0.951], [0.0265, 0.0, 0.951], [0.0101, 0.0, 0.951],

@@ -6,11 +6,13 @@ controller (and estimator) provide ``linear_form()``, and the sensors have no no
 characteristic. The random draws, the reference and the disturbances are precomputed in
 Python in the same order as the Python loop, so every path gives the same run.
 
-:func:`run_lanes` advances ``L`` independent runs ("lanes") in lock step, sample by sample:
-the sensors, estimator and controller of each lane, then each RK4 stage over all the lanes in
-turn, so that the lanes' right-hand sides (exp/atan latency chains within one run) overlap in
-the CPU's pipelines. A single run is one lane. A lane that stops (divergence, loss of
-levitation) drops out of the lock step.
+:func:`run_lanes` advances ``L`` independent runs ("lanes") in lock step, sample by sample,
+on structure-of-arrays state (signal first, lane last): each linear step of the sensors,
+estimator and controller is one contiguous loop over the lanes (vectorised), and each RK4
+stage evaluates the right-hand side of every lane in turn, so that the lanes' exp/atan
+latency chains overlap in the CPU's pipelines. A single run is one lane. A lane that stops
+(divergence, loss of levitation) is no longer recorded; it is still computed, which keeps
+every loop free of gathers over a changing set of lanes.
 """
 
 from __future__ import annotations
