@@ -243,8 +243,6 @@ def evaluate(kind, th, x, u, out, A):
         jacobian(kind, th, x, u, A)
 
 
-_NONE = np.zeros(0)
-_NONE2 = np.zeros((0, 0))
 
 
 @njit(cache=True, error_model="numpy")

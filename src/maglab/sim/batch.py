@@ -185,7 +185,7 @@ def simulate_batch(plant, loop: ClosedLoop, reference, *, duration: float | None
             xh0s[i] = op.x if est_x0 is None else est_x0
 
     times = np.arange(steps) * Ts
-    pack = kernel_inputs(plant, loop, ready, p)
+    pack = kernel_inputs(plant, loop, ready)
     children = None
     if np.any(pack.stds > 0):
         if rng is None:

@@ -307,7 +307,9 @@ def run_lanes(kind, thetas, x0s, out_idx, noise, stds, s_quant, s_low, s_high, s
         for i in range(n):
             for j in range(L):
                 xnext[i, j] = xs[i, j]
-        # RK4 over one sample, each stage over all the lanes (input held)
+        # RK4 over one sample, each stage over all the lanes (input held). Written out stage
+        # by stage on purpose: the same passes through two inline helpers measured ~7 %
+        # slower per run-sample (x2, one thread, interleaved A/B runs).
         shared_dv = dv.shape[0] == 1
         for _ in range(substeps):
             for j in range(L):

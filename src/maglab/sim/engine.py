@@ -384,7 +384,7 @@ def _run_compiled(plant, loop, ready, x, est_x0, op0, refs, dvs, dus, rng, Ts, s
     if est is not None:
         est.reset(est_x0.copy())
     steps, n, m, p = refs.size, x.size, len(plant.inputs), len(plant.outputs)
-    pack = kernel_inputs(plant, loop, ready, p)
+    pack = kernel_inputs(plant, loop, ready)
     if np.any(pack.stds > 0):
         if rng is None:
             raise ParameterError("sensor noise needs an rng (numpy.random.default_rng(seed))")
@@ -426,10 +426,10 @@ class KernelInputs:
     actuator: object  # the loop's Actuator (or the plant's default)
 
 
-def kernel_inputs(plant, loop, ready, p: int) -> KernelInputs:
+def kernel_inputs(plant, loop, ready) -> KernelInputs:
     """Arrays of the loop's sensors, estimator form and controller form for the kernel."""
     _, cf, ef, _, _ = ready
-    n, m = len(plant.states), len(plant.inputs)
+    n, m, p = len(plant.states), len(plant.inputs), len(plant.outputs)
     outs = loop.sensors.outputs if loop.sensors is not None else ()
     inf = np.inf
     stds = np.array([s.noise_std for s in outs]) if outs else np.zeros(p)
