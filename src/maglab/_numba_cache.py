@@ -14,8 +14,8 @@ from pathlib import Path
 
 __all__ = ["configure"]
 
-_MODULES = ("plants/compiled.py", "sim/integrate.py", "sim/compiled_loop.py", "sim/batch.py",
-            "estimation/_compiled.py")
+_MODULES = ("vecmath.py", "plants/compiled.py", "sim/integrate.py", "sim/compiled_loop.py",
+            "sim/batch.py", "estimation/_compiled.py")
 
 
 def configure() -> None:

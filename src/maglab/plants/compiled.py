@@ -23,12 +23,13 @@ import numpy as np
 from numba import njit
 
 import maglab._numba_cache  # noqa: F401  (before any @njit(cache=True, error_model="numpy"): the cache folder)
+from maglab import vecmath
 from maglab.plants.agh import AghPlant
 from maglab.plants.inteco import IntecoPlant
 from maglab.plants.manna import MannaPlant
 
-__all__ = ["kernel_spec", "rhs", "jacobian", "evaluate", "f", "jac", "INTECO", "INTECO_DOUBLE",
-           "INTECO_FULL", "INTECO_FULL_DOUBLE", "AGH", "MANNA"]
+__all__ = ["kernel_spec", "rhs", "rhs_lanes", "jacobian", "evaluate", "f", "jac", "INTECO",
+           "INTECO_DOUBLE", "INTECO_FULL", "INTECO_FULL_DOUBLE", "AGH", "MANNA"]
 
 INTECO, INTECO_DOUBLE, INTECO_FULL, INTECO_FULL_DOUBLE, AGH, MANNA = 0, 1, 2, 3, 10, 20
 
@@ -57,18 +58,19 @@ def kernel_spec(plant) -> tuple[int, np.ndarray] | None:
 # The right-hand sides are ``inline="always"`` with the model switches as constants, so that
 # ``rhs`` compiles to one straight-line body per plant kind (no Jacobian code, no calls): the
 # simulator's RK4 evaluates it 4 times per sub-step and it dominates the loop's cost.
-# The right-hand sides read column ``j`` of ``X (n, L)``, ``U (m, L)`` and row ``j`` of
-# ``TH (L, q)`` and write column ``j`` of ``K (n, L)``: the simulator's lanes call them on its
-# structure-of-arrays state without creating array views (numba would reference-count each).
+# The right-hand sides read column ``j`` of ``X (n, L)``, ``U (m, L)`` and ``TH (q, L)`` and
+# write column ``j`` of ``K (n, L)``: the simulator's lanes call them on its structure-of-arrays
+# state without creating array views (numba would reference-count each). Their exp and atan
+# are :mod:`maglab.vecmath`'s, so that a loop over the lanes (:func:`rhs_lanes`) is SIMD code.
 @njit(inline="always", error_model="numpy")
 def _coil_rate(TH, j, Lpos, v, I, U, sign, full):
     """dI/dt of one coil: eq. (14) with the dead zone (13), or eq. (10) when ``full``.
     ``Lpos = Lz exp(-az d)`` at the coil's distance d; ``sign``: +1 lower coil, -1 upper."""
-    az, L0, LI, aI, bI, R, k, c, Vmin, Umin = (TH[j, 2], TH[j, 4], TH[j, 5], TH[j, 6], TH[j, 7],
-                                               TH[j, 8], TH[j, 9], TH[j, 10], TH[j, 11],
-                                               TH[j, 13])
+    az, L0, LI, aI, bI, R, k, c, Vmin, Umin = (TH[2, j], TH[4, j], TH[5, j], TH[6, j], TH[7, j],
+                                               TH[8, j], TH[9, j], TH[10, j], TH[11, j],
+                                               TH[13, j])
     s = aI * I - bI
-    L = L0 + Lpos + LI * math.atan(s)
+    L = L0 + Lpos + LI * vecmath.atan(s)
     N = (k * U + c if U >= Umin else Vmin) - R * I
     if not full:
         return N / L
@@ -82,11 +84,11 @@ def _coil_rate(TH, j, Lpos, v, I, U, sign, full):
 @njit(inline="always", error_model="numpy")
 def _inteco_rhs(TH, j, X, U, K, full, double):
     """Eqs (10)/(14) with the force of eq. (25)."""
-    m, g, az, Lz, I_idle, drag = TH[j, 0], TH[j, 1], TH[j, 2], TH[j, 3], TH[j, 14], TH[j, 15]
+    m, g, az, Lz, I_idle, drag = TH[0, j], TH[1, j], TH[2, j], TH[3, j], TH[14, j], TH[15, j]
     z, v, I1 = X[0, j], X[1, j], X[2, j]
     I2 = X[3, j] if double else I_idle
-    e1 = Lz * math.exp(-az * z)
-    e2 = TH[j, 16] / e1  # = Lz exp(-az (gap - z)): one division instead of a second exp
+    e1 = Lz * vecmath.exp(-az * z)
+    e2 = TH[16, j] / e1  # = Lz exp(-az (gap - z)): one division instead of a second exp
     force = 0.5 * az * (e2 * I2 * I2 - e1 * I1 * I1) + m * g
     if full:
         force -= 0.5 * drag * v * abs(v)
@@ -144,7 +146,7 @@ def _inteco_jac(th, x, u, A, full, double):
 # ---------------------------------------------------------------------- Manna, AGH
 @njit(inline="always", error_model="numpy")
 def _manna_rhs(TH, j, X, U, K):
-    R, L, M, g = TH[j, 0], TH[j, 1], TH[j, 2], TH[j, 3]
+    R, L, M, g = TH[0, j], TH[1, j], TH[2, j], TH[3, j]
     i, y = X[0, j], X[1, j]
     K[0, j] = (U[0, j] - R * i) / L  # seed 003 eq. (3)
     K[1, j] = X[2, j]
@@ -170,9 +172,9 @@ def _agh_T(T_rise, T_fall, k, uc, x3, u):
 
 @njit(inline="always", error_model="numpy")
 def _agh_rhs(TH, j, X, U, K):
-    m, k, uc, Lc, a, b, g = TH[j, 0], TH[j, 2], TH[j, 3], TH[j, 4], TH[j, 5], TH[j, 6], TH[j, 7]
+    m, k, uc, Lc, a, b, g = TH[0, j], TH[2, j], TH[3, j], TH[4, j], TH[5, j], TH[6, j], TH[7, j]
     x1, x2, x3, u = X[0, j], X[1, j], X[2, j], U[0, j]
-    T = _agh_T(TH[j, 1], TH[j, 8], k, uc, x3, u)
+    T = _agh_T(TH[1, j], TH[8, j], k, uc, x3, u)
     den = a * x1 + b
     dL = -Lc * a / (den * den)
     K[0, j] = x2  # seed 000 eqs (3.7)-(3.9)
@@ -195,7 +197,7 @@ def _agh_jac(th, x, u, A):
 @njit(inline="always", error_model="numpy")
 def rhs_inline(kind, TH, j, X, U, K):
     """``f`` of the plant ``kind`` for lane ``j``: ``K[:, j] = f(X[:, j], U[:, j])`` with the
-    parameters ``TH[j]``, inlined into the caller (the simulator's RK4 stages)."""
+    parameters ``TH[:, j]``, inlined into the caller."""
     if kind == INTECO:
         _inteco_rhs(TH, j, X, U, K, False, False)
     elif kind == INTECO_DOUBLE:
@@ -210,11 +212,37 @@ def rhs_inline(kind, TH, j, X, U, K):
         _manna_rhs(TH, j, X, U, K)
 
 
+@njit(inline="always", error_model="numpy")
+def rhs_lanes(kind, TH, X, U, K):
+    """``K[:, j] = f(X[:, j], U[:, j])`` with ``TH[:, j]`` for every lane ``j`` of ``X (n, L)``:
+    the plant kind chosen once, then one loop over the lanes per kind, which LLVM vectorises
+    (the simulator's RK4 stages, inlined into them)."""
+    L = X.shape[1]
+    if kind == INTECO:
+        for j in range(L):
+            _inteco_rhs(TH, j, X, U, K, False, False)
+    elif kind == INTECO_DOUBLE:
+        for j in range(L):
+            _inteco_rhs(TH, j, X, U, K, False, True)
+    elif kind == INTECO_FULL:
+        for j in range(L):
+            _inteco_rhs(TH, j, X, U, K, True, False)
+    elif kind == INTECO_FULL_DOUBLE:
+        for j in range(L):
+            _inteco_rhs(TH, j, X, U, K, True, True)
+    elif kind == AGH:
+        for j in range(L):
+            _agh_rhs(TH, j, X, U, K)
+    else:
+        for j in range(L):
+            _manna_rhs(TH, j, X, U, K)
+
+
 @njit(cache=True, error_model="numpy")
 def rhs(kind, th, x, u, out):
     """``f(x, u)`` of the plant ``kind`` into ``out`` (1-D arrays, any strides)."""
     K = np.empty((out.size, 1))
-    rhs_inline(kind, np.ascontiguousarray(th).reshape((1, th.size)), 0,
+    rhs_inline(kind, np.ascontiguousarray(th).reshape((th.size, 1)), 0,
                np.ascontiguousarray(x).reshape((x.size, 1)),
                np.ascontiguousarray(u).reshape((u.size, 1)), K)
     for i in range(out.size):

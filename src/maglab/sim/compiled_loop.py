@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from maglab.plants.compiled import rhs_inline as rhs
+from maglab.plants.compiled import rhs_lanes
 
 __all__ = ["output_selection", "run_lanes", "EVENT_CODES"]
 
@@ -116,6 +116,7 @@ def run_lanes(kind, thetas, x0s, out_idx, noise, stds, s_quant, s_low, s_high, s
     # one contiguous loop over the lanes (vectorised by LLVM). Lanes that stop keep being
     # computed (never recorded): no gathers over a changing set of lanes.
     xs = np.ascontiguousarray(x0s.T)
+    th = np.ascontiguousarray(thetas.T)  # (q, L), as the right-hand sides read it
     xh = np.ascontiguousarray(xh0s.T)
     xhn = np.empty((n, L))
     xc = np.empty((nc, L))
@@ -312,29 +313,25 @@ def run_lanes(kind, thetas, x0s, out_idx, noise, stds, s_quant, s_low, s_high, s
         # slower per run-sample (x2, one thread, interleaved A/B runs).
         shared_dv = dv.shape[0] == 1
         for _ in range(substeps):
-            for j in range(L):
-                rhs(kind, thetas, j, xnext, up, k1)
+            rhs_lanes(kind, th, xnext, up, k1)
             for j in range(L):
                 k1[iv, j] += dv[0 if shared_dv else j, k]
             for i in range(n):
                 for j in range(L):
                     tmp[i, j] = xnext[i, j] + 0.5 * h * k1[i, j]
-            for j in range(L):
-                rhs(kind, thetas, j, tmp, up, k2)
+            rhs_lanes(kind, th, tmp, up, k2)
             for j in range(L):
                 k2[iv, j] += dv[0 if shared_dv else j, k]
             for i in range(n):
                 for j in range(L):
                     tmp[i, j] = xnext[i, j] + 0.5 * h * k2[i, j]
-            for j in range(L):
-                rhs(kind, thetas, j, tmp, up, k3)
+            rhs_lanes(kind, th, tmp, up, k3)
             for j in range(L):
                 k3[iv, j] += dv[0 if shared_dv else j, k]
             for i in range(n):
                 for j in range(L):
                     tmp[i, j] = xnext[i, j] + h * k3[i, j]
-            for j in range(L):
-                rhs(kind, thetas, j, tmp, up, k4)
+            rhs_lanes(kind, th, tmp, up, k4)
             for j in range(L):
                 k4[iv, j] += dv[0 if shared_dv else j, k]
             for i in range(n):
