@@ -150,3 +150,20 @@ def test_batch_checks_the_loop_like_simulate(setup):
                                  rng=rng, engine="compiled")):
         with pytest.raises(ParameterError, match="SensorModel has 1 outputs, the plant gives 2"):
             run()
+
+
+def test_standard_normals_are_numpys_draws():
+    """The batch's compiled noise draws are the numbers numpy's Generator gives (same order,
+    same bit generator state afterwards); other generators go through numpy."""
+    from maglab.sim.compiled_loop import standard_normals
+
+    for bits in (np.random.PCG64, np.random.Philox, np.random.MT19937):
+        a, b = np.random.Generator(bits(7)), np.random.Generator(bits(7))
+        out = np.empty((3, 500, 2))
+        standard_normals(a, out)
+        np.testing.assert_array_equal(out, b.standard_normal((3, 500, 2)))
+        assert a.random() == b.random()
+    legacy = np.random.RandomState(3)
+    out = np.empty(5)
+    standard_normals(legacy, out)
+    np.testing.assert_array_equal(out, np.random.RandomState(3).standard_normal(5))

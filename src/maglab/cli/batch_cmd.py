@@ -32,7 +32,8 @@ def register(app: typer.Typer, console) -> None:
             "--x0-spread", help="Initial position offsets, uniform +-, e.g. 0.5mm.")] = None,
         noise: Annotated[str | None, typer.Option(help="Sensor noise: on or off.")] = None,
         seed: Annotated[int, typer.Option(help="Random seed.")] = 1,
-        substeps: Annotated[int, typer.Option(help="RK4 steps per sample.")] = 2,
+        substeps: Annotated[int | None, typer.Option(
+            help="RK4 steps per sample [default: the fewest with h |eig| <= 0.1].")] = None,
         as_json: Annotated[bool, typer.Option("--json", help="JSON on stdout.")] = False,
     ) -> None:
         """Run many closed loops at once (compiled, every core): success rate, error spread."""

@@ -70,7 +70,7 @@ class MonteCarloResult:
 
 
 def monte_carlo(scenario: Scenario, *, runs: int, spread: dict[str, float],
-                x0_spread: float = 0.0, substeps: int = 2) -> MonteCarloResult:
+                x0_spread: float = 0.0, substeps: int | None = None) -> MonteCarloResult:
     """``runs`` runs of ``scenario`` with parameters ``p (1 + s z)`` (``z`` standard normal,
     ``s = spread[name]``) and initial positions ``x0 + U(-x0_spread, x0_spread)`` [m] at rest
     (``x0``: each run's equilibrium at the reference's start, or ``scenario.x0_position``

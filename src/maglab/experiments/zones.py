@@ -30,11 +30,12 @@ Table 4.1, u in 0..10 V; ``tests/test_zones.py`` records it), ``initial`` mode:
 * ideal sensors, or the sensor chain of :func:`maglab.sim.default_sensors` (Table 4.1
   characteristic, 12-bit converter) without noise: every design (PID, compensator, RST)
   survives the whole travel, from the coil face (15 mm up) to the floor (10 mm down);
-* with the chain's noise: PID and compensator the whole travel, RST +-4.6 mm (up; it survives
-  again from 7 mm): the narrowest, where Table 6.1 has it the widest (+-5 mm). The table's
-  ordering is not a property of the thesis's model: the model's coil pulls with about 23 mg at
-  15 mm where the rig's reached 4.4 mg (section 3.3), and it has none of the rig's slower
-  current decay (Figs 3.3-3.4);
+* with the chain's noise: PID and compensator the whole travel, RST +-4.5 mm (up; the edge
+  moves with the integration at the 1e-10 m level, as the 12-bit steps decide: 4.5-5.1 mm
+  for 2-8 RK4 steps per sample, with runs farther up that survive again): the narrowest,
+  where Table 6.1 has it the widest (+-5 mm). The table's ordering is not a property of the
+  thesis's model: the model's coil pulls with about 23 mg at 15 mm where the rig's reached
+  4.4 mg (section 3.3), and it has none of the rig's slower current decay (Figs 3.3-3.4);
 * with the force capped at the rig's 4.4 mg (``u_max = 4.21 V``, ideal sensors): compensator
   +-1.9 mm, PID and RST the whole travel;
 * with the slower decay (``AghParams.T_fall = 3 T``, ideal sensors): the compensator (the loop

@@ -23,7 +23,7 @@ import numpy as np
 from maglab.errors import ParameterError
 from maglab.linear import equilibrium
 from maglab.sim.actuators import default_actuator
-from maglab.sim.compiled_loop import run_lanes
+from maglab.sim.compiled_loop import run_lanes, standard_normals
 from maglab.sim.engine import (
     ClosedLoop,
     _compiled_ready,
@@ -32,6 +32,7 @@ from maglab.sim.engine import (
     kernel_inputs,
     sampled_inputs,
 )
+from maglab.sim.integrate import check_substeps
 from maglab.sim.kernels import mechanics, plant_kind, plant_theta
 from maglab.sim.metrics import tracking_metrics
 
@@ -57,6 +58,8 @@ class BatchResult:
     u_min, u_max : (N, m) each run's actuator bounds
     wall_time : float
         Wall time of the worker threads (per-run equilibria, noise draws, the kernel) [s]
+    substeps : int
+        RK4 steps per sample used (chosen from the nominal plant when not given)
     """
 
     time: np.ndarray
@@ -69,6 +72,7 @@ class BatchResult:
     wall_time: float
     u_min: np.ndarray
     u_max: np.ndarray
+    substeps: int = 1
 
     @property
     def size(self) -> int:
@@ -92,7 +96,7 @@ class BatchResult:
 
 def simulate_batch(plant, loop: ClosedLoop, reference, *, duration: float | None = None,
                    x0=None, params=None, rng: np.random.Generator | None = None,
-                   substeps: int = 2, stop_on_loss: bool = True, loss_time: float = 0.25,
+                   substeps: int | None = None, stop_on_loss: bool = True, loss_time: float = 0.25,
                    estimator_x0=None, record_states: bool = False, lane: int = 16,
                    workers: int | None = None) -> BatchResult:
     """Run a batch of closed loops (see the module docstring).
@@ -112,9 +116,13 @@ def simulate_batch(plant, loop: ClosedLoop, reference, *, duration: float | None
         cores; 1 runs them one by one). The result does not depend on it.
     workers : int, optional
         Worker threads; default the machine's cores.
+    substeps : int, optional
+        RK4 steps per sample; default chosen from the nominal plant's eigenvalues as in
+        :func:`maglab.sim.simulate` (the same for every run, so run ``i`` equals
+        ``simulate(..., substeps=result.substeps)`` of its plant).
     """
-    if not (isinstance(substeps, int) and substeps >= 1):
-        raise ParameterError(f"simulate_batch: substeps must be an integer >= 1, got {substeps!r}")
+    if substeps is not None:
+        check_substeps(substeps, None, None, 0.0, who="simulate_batch")
     if not (isinstance(lane, int) and lane >= 1):
         raise ParameterError(f"simulate_batch: lane must be an integer >= 1, got {lane!r}")
     if workers is None:
@@ -162,7 +170,9 @@ def simulate_batch(plant, loop: ClosedLoop, reference, *, duration: float | None
     per_run_dv = bool(forces) and params is not None
     dvs = (np.empty((N, steps)) if per_run_dv
            else force_accelerations(forces, mass, steps)[None, :])
-    shared_op = equilibrium(plant, position=r0) if params is None else None
+    nominal_op = equilibrium(plant, position=r0)
+    shared_op = nominal_op if params is None else None
+    substeps = check_substeps(substeps, plant, nominal_op, Ts, who="simulate_batch")
 
     def prepare(sl: slice) -> None:
         """Per-run parameters and equilibria of runs ``sl`` (in the worker, so that this
@@ -211,7 +221,7 @@ def simulate_batch(plant, loop: ClosedLoop, reference, *, duration: float | None
         else:
             noise = np.empty((sl.stop - start, steps, p))
             for i, child in enumerate(children[sl]):
-                child.standard_normal(out=noise[i])
+                standard_normals(child, noise[i])
         run_lanes(kind, thetas[sl], x0s[sl], idx, noise, *pack.sensors,
                   int(loop.measurement_delay), has_est, xh0s[sl], *pack.estimator, meas_src,
                   meas_idx, *pack.controller, a_mins[sl], a_maxs[sl],
@@ -244,4 +254,5 @@ def simulate_batch(plant, loop: ClosedLoop, reference, *, duration: float | None
                 X[i, k:] = X[i, k - 1] if k > 0 else x0s[i]
     return BatchResult(time=times, reference=refs, positions=P, inputs=U,
                        states=X if record_states else None, lengths=lengths,
-                       status=tuple(labels), wall_time=wall, u_min=a_mins, u_max=a_maxs)
+                       status=tuple(labels), wall_time=wall, u_min=a_mins, u_max=a_maxs,
+                       substeps=int(substeps))

@@ -25,7 +25,7 @@ from maglab.linear import equilibrium
 from maglab.linear.forms import EstimatorForm
 from maglab.plants.sensors import INVERSE_GRID, PolynomialPositionSensor
 from maglab.sim.actuators import Actuator, Disturbance, default_actuator
-from maglab.sim.integrate import adaptive_sample, rk4_inplace, rk4_sample
+from maglab.sim.integrate import adaptive_sample, check_substeps, rk4_inplace, rk4_sample
 from maglab.sim.kernels import mechanics, plant_kind, plant_theta, python_rhs
 from maglab.sim.sensors import SensorModel
 from maglab.sim.trajectory import Event, Trajectory
@@ -70,7 +70,7 @@ class ClosedLoop:
 
 def simulate(plant, loop: ClosedLoop, reference, *, duration: float | None = None,
              x0=None, rng: np.random.Generator | None = None, method: str = "rk4",
-             substeps: int = 2, stop_on_loss: bool = True, loss_time: float = 0.25,
+             substeps: int | None = None, stop_on_loss: bool = True, loss_time: float = 0.25,
              estimator_x0=None, engine: str = "auto",
              platform: float | None = None) -> Trajectory:
     """Run the closed loop ``loop`` around ``plant`` following ``reference`` (a function of t).
@@ -84,8 +84,11 @@ def simulate(plant, loop: ClosedLoop, reference, *, duration: float | None = Non
     rng : numpy.random.Generator, optional
         The only source of randomness (sensor noise); required when the sensors are noisy.
     method : {"rk4", "adaptive"}
-    substeps : int
-        RK4 steps per sample.
+    substeps : int, optional
+        RK4 steps per sample; default (``None``) the fewest with ``h |lambda|max <= 0.1`` at
+        the operating point (:data:`maglab.sim.integrate.RK4_STEP_BOUND`; at Ts = 1 ms one for
+        the Inteco plants and manna, two for agh). The count used is in
+        ``Trajectory.info["substeps"]``.
     stop_on_loss : bool
         End the run once the ball has rested on the coil or the floor for ``loss_time`` [s].
     estimator_x0 : (n,), optional
@@ -103,8 +106,8 @@ def simulate(plant, loop: ClosedLoop, reference, *, duration: float | None = Non
         raise ParameterError(f"simulate: engine must be auto, python or compiled, got {engine!r}")
     if method not in SIM_METHODS:
         raise ParameterError(f"simulate: unknown method {method!r}; allowed: {SIM_METHODS}")
-    if not (isinstance(substeps, int) and substeps >= 1):
-        raise ParameterError(f"simulate: substeps must be an integer >= 1, got {substeps!r}")
+    if substeps is not None:  # checked before any work; None is resolved below
+        check_substeps(substeps, None, None, 0.0, who="simulate")
     Ts, duration = check_loop(plant, loop, reference, duration, who="simulate")
     steps = int(round(duration / Ts))
     n, m = len(plant.states), len(plant.inputs)
@@ -117,6 +120,7 @@ def simulate(plant, loop: ClosedLoop, reference, *, duration: float | None = Non
             )
         hi = float(platform)
     op0 = equilibrium(plant, position=float(reference(0.0)))
+    substeps = check_substeps(substeps, plant, op0, Ts, who="simulate")
     x = np.array(op0.x if x0 is None else x0, dtype=float)
     if x.shape != (n,):
         raise ParameterError(f"simulate: x0 must have shape ({n},), got {x.shape}")
@@ -376,7 +380,7 @@ def _compiled_ready(plant, loop):
 
 def _run_compiled(plant, loop, ready, x, est_x0, op0, refs, dvs, dus, rng, Ts, substeps, ip,
                   iv, lo, hi, stop_on_loss, loss_steps):
-    from maglab.sim.compiled_loop import EVENT_CODES, run_lanes
+    from maglab.sim.compiled_loop import EVENT_CODES, run_lanes, standard_normals
 
     idx, cf, ef, meas_src, meas_idx = ready
     ctrl, est = loop.controller, loop.estimator
@@ -388,7 +392,8 @@ def _run_compiled(plant, loop, ready, x, est_x0, op0, refs, dvs, dus, rng, Ts, s
     if np.any(pack.stds > 0):
         if rng is None:
             raise ParameterError("sensor noise needs an rng (numpy.random.default_rng(seed))")
-        noise = rng.standard_normal((1, steps, p))
+        noise = np.empty((1, steps, p))
+        standard_normals(rng, noise)
     else:
         noise = np.zeros((1, 0, p))
     P, U = np.empty((1, steps)), np.empty((1, steps, m))
