@@ -12,8 +12,9 @@ Lz +-2 %, one standard deviation) and its own initial position (uniform in 9.5..
 rest, with the coil current of its own equilibrium at 10 mm), and its own noise stream
 (``rng.spawn``, as ``simulate_batch`` draws it).
 
-(a) ``maglab.sim.simulate_batch`` with 1 and 2 RK4 sub-steps per sample (2 is the default
-    and meets the 0.01 um accuracy of the tests; 1 is 3.7e-5 um off, also within it), timed
+(a) ``maglab.sim.simulate_batch`` with its default RK4 steps per sample (chosen from the
+    plant's eigenvalues: 1 here, 6e-5 um from the ``solve_ivp`` reference against the 0.01 um
+    of the tests) and with 2 (2e-6 um; the default before 2026-12-14), timed
     end to end (parameter vectors, equilibria, allocation, the worker threads) and its own
     ``BatchResult.wall_time`` (the worker threads: equilibria, noise draws, lanes kernel);
 (b) the peer measured while planning: a plain vectorised NumPy loop over the batch (every
@@ -98,7 +99,7 @@ class Batch:
         return np.array([[q.m, q.g, q.az, q.Lz, q.gap, q.idle_current, q.L0, q.LI, q.aI, q.bI,
                           q.R, q.k, q.c, q.V_min, q.U_min] for q in self.params])
 
-    def maglab(self, substeps: int):
+    def maglab(self, substeps: int | None = None):
         return simulate_batch(self.plant, self.loop, self.reference, duration=self.duration,
                               x0=self.x0, params=self.params,
                               rng=np.random.default_rng(self.seed), substeps=substeps)
@@ -482,12 +483,15 @@ def main() -> None:
     def record(name, t):
         times.setdefault(name, []).append(t)
 
+    auto = b.maglab().substeps  # what simulate_batch chooses by default (h |lambda| <= 0.1)
+    default = f"maglab simulate_batch, default (RK4 x{auto}), end to end"
     for _ in range(args.rounds):
-        for ss in (1, 2):
+        for ss in (None, 2):
             t0 = time.perf_counter()
             res = b.maglab(ss)
-            record(f"maglab simulate_batch, RK4 x{ss} (end to end)", time.perf_counter() - t0)
-            record(f"maglab simulate_batch, RK4 x{ss} (worker threads)", res.wall_time)
+            name = default if ss is None else f"maglab simulate_batch, RK4 x{ss}, end to end"
+            record(name, time.perf_counter() - t0)
+            record(name.replace("end to end", "worker threads"), res.wall_time)
         for ss in (1, 2):
             t0 = time.perf_counter()
             run_lanes(b, b.noise(), ss, args.lane)
@@ -511,12 +515,12 @@ def main() -> None:
         t = float(np.median(ts))
         n_traj = peer.runs * args.duration if name.startswith("NumPy") else traj_s
         rate = n_traj / t
-        if name.startswith("maglab simulate_batch, RK4 x2 (end"):
+        if name == default:
             base = rate
         print(f"{name:<58} {t:9.3f} {rate:10.0f}")
     peer_rate = peer.runs * args.duration / float(np.median(
         times["NumPy vectorised RK4 x10 (with noise draws)"]))
-    print(f"maglab (RK4 x2, end to end) / NumPy peer: {base / peer_rate:.1f}x; target "
+    print(f"maglab (default, end to end) / NumPy peer: {base / peer_rate:.1f}x; target "
           f"20,000 traj-s/s: {'met' if base >= 20_000 else 'not met'} ({base:.0f})")
     print(f"agreement: prototype vs simulate_batch max|dz| {dz_lanes:.1e} m, max|du| "
           f"{du_lanes:.1e}; NumPy RK4 x10 vs simulate_batch RK4 x2 max|dz| {dz_peer:.1e} m")

@@ -413,9 +413,14 @@ class IntecoPlant:
                 feasible_range=(p.idle_current, p.max_current),
             )
         lo, hi = self.position_bounds
-        feasible = self.feasible_positions(I2v)
-        rng = f"feasible z in [{feasible[0] * 1e3:.4g}, {feasible[1] * 1e3:.4g}] mm"
+
+        def feasible_text():  # only for the errors: two root solves (~0.1 ms)
+            feasible = self.feasible_positions(I2v)
+            return feasible, (f"feasible z in [{feasible[0] * 1e3:.4g}, "
+                              f"{feasible[1] * 1e3:.4g}] mm")
+
         if not math.isfinite(z0) or not (lo <= z0 <= hi):
+            feasible, rng = feasible_text()
             raise InfeasibleOperatingPoint(
                 f"{self.name}: z = {z0 * 1e3:.4g} mm is outside the travel "
                 f"[{lo * 1e3:.4g}, {hi * 1e3:.4g}] mm between the coils; {rng}",
@@ -425,6 +430,7 @@ class IntecoPlant:
         I1 = float(self.holding_current(z0, I2v))
         i_lo, i_hi = self.current_limits
         if not (i_lo <= I1 <= i_hi):
+            feasible, rng = feasible_text()
             raise InfeasibleOperatingPoint(
                 f"{self.name}: holding z = {z0 * 1e3:.4g} mm needs I1 = {I1:.4g} A, outside the "
                 f"upper coil's steady range [{i_lo:.4g}, {i_hi:.4g}] A (U1 in [0, "

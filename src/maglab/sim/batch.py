@@ -97,7 +97,7 @@ class BatchResult:
 def simulate_batch(plant, loop: ClosedLoop, reference, *, duration: float | None = None,
                    x0=None, params=None, rng: np.random.Generator | None = None,
                    substeps: int | None = None, stop_on_loss: bool = True, loss_time: float = 0.25,
-                   estimator_x0=None, record_states: bool = False, lane: int = 16,
+                   estimator_x0=None, record_states: bool = False, lane: int = 32,
                    workers: int | None = None) -> BatchResult:
     """Run a batch of closed loops (see the module docstring).
 
@@ -112,8 +112,9 @@ def simulate_batch(plant, loop: ClosedLoop, reference, *, duration: float | None
     record_states : bool
         Keep every run's states ``(N, steps, n)`` (memory: 8 n bytes per run-sample).
     lane : int
-        Runs advanced in lock step by one worker (16 fills the pipelines of this machine's
-        cores; 1 runs them one by one). The result does not depend on it.
+        Runs advanced in lock step by one worker, each step a SIMD loop over them (per
+        run-sample, one thread, LQI + KF with noise: 103 ns with 8, 76 with 16, 67 with 32 and
+        more; 1 runs them one by one). The result does not depend on it.
     workers : int, optional
         Worker threads; default the machine's cores.
     substeps : int, optional
