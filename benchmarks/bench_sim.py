@@ -11,11 +11,12 @@ sequence (drawn as maglab draws it: ``rng.standard_normal((steps, 2)) * std``), 
 controller and estimator matrices (their ``linear_form()``), the same input clipping, so the
 trajectories must agree to the accuracy of each integrator:
 
-(a) maglab ``simulate`` with its defaults (RK4, 2 sub-steps per sample, the compiled loop);
+(a) maglab ``simulate`` with its defaults (RK4, its steps per sample chosen from the plant's
+    eigenvalues: 1 here, the compiled loop);
 (b) python-control's best route: python-control cannot mix a continuous plant with a discrete
     controller (its issue 933), so the whole loop is one discrete-time ``control.nlsys`` whose
     update function reads the sensors, runs the KF and the LQI and integrates the plant over
-    one sample with the same RK4 (2 sub-steps), run by ``control.input_output_response``.
+    one sample with the same RK4 (``SUBSTEPS``), run by ``control.input_output_response``.
     Two right-hand sides: ``plant.f`` (maglab's vectorised model, what a user would pass) and
     a hand-written scalar one with ``math`` (the fastest pure-Python plant we could write);
     the ratio is taken against the faster;
@@ -30,7 +31,7 @@ RK4 sub-step; and the same run through the kernel prototyped in ``bench_sim_batc
 right-hand side specialised at compile time), checked against ``simulate`` to the last bit.
 
 Accuracy is measured against a reference run of the same loop: maglab's RK4 with 64
-sub-steps per sample (its error is 32^4 ~ 1e6 times below that of 2 sub-steps); with
+sub-steps per sample (its error is 64^4 ~ 1.7e7 times below that of 1 sub-step); with
 ``--adaptive`` also against maglab's ``method="adaptive"`` (``solve_ivp`` DOP853, rtol 1e-11).
 The methods are timed round-robin (``--rounds`` rounds; in each, maglab ``--repeats`` times
 and every peer once, so that a change of machine load hits all alike); a peer's ratio is the
@@ -54,7 +55,9 @@ from maglab.plants import get_plant
 from maglab.sim import ClosedLoop, default_sensors, reference_by_name, simulate
 
 TS = 1e-3
-SUBSTEPS = 2
+#: RK4 steps per sample of every RK4 here: maglab's default for this plant and Ts
+#: (``maglab.sim.integrate.auto_substeps``, h |lambda|max <= 0.1), checked in ``main``
+SUBSTEPS = 1
 #: solve_ivp settings tried per sample: (method, rtol, atol); None = scipy's defaults
 IVP_SETTINGS = (("RK45", None, None), ("RK45", 1e-6, 1e-9), ("DOP853", 1e-10, 1e-13))
 
@@ -257,14 +260,16 @@ def main() -> None:
     assert first.status == "ok" and not first.events, first.status
     assert first.info["engine"] == "compiled-loop"
     z_ref = pb.simulate(substeps=64).position
-    z_one = pb.simulate(substeps=1).position
+    assert first.info["substeps"] == SUBSTEPS, first.info["substeps"]  # the peers' RK4
+    z_two = pb.simulate(substeps=2).position
     z_proto = run_prototype(pb)
     proto_dev = float(np.max(np.abs(z_proto - first.position)))
 
     peers = [
-        ("python-control nlsys, RK4 x2, plant.f",
+        (f"python-control nlsys, RK4 x{SUBSTEPS}, plant.f",
          lambda: run_python_control(pb, lambda x, u: f_plant(x, np.array([u])))),
-        ("python-control nlsys, RK4 x2, scalar f", lambda: run_python_control(pb, f_scalar)),
+        (f"python-control nlsys, RK4 x{SUBSTEPS}, scalar f",
+         lambda: run_python_control(pb, f_scalar)),
     ]
     for method, rtol, atol in IVP_SETTINGS:
         tol = "default tolerances" if rtol is None else f"rtol {rtol:g} atol {atol:g}"
@@ -305,7 +310,7 @@ def main() -> None:
                                    f"{np.max(np.abs(z - z_ref)) * 1e6:12.2e} um")
         print(f"{name:<54} {t * 1e3:10.1f} {ratio:9.1f} {dz}")
 
-    line("maglab simulate (compiled loop, RK4 x2)", t_ours, 1.0, z_ours)
+    line(f"maglab simulate (compiled loop, RK4 x{SUBSTEPS})", t_ours, 1.0, z_ours)
     med = {name: float(np.median(ratios[name])) for name, _ in peers}
     for name, _ in peers:
         overhead = name.startswith("python-control's own")
@@ -325,16 +330,16 @@ def main() -> None:
     else:
         print("no solve_ivp setting reached 0.01 um; see the table")
     z_max = np.max(np.abs(z_ours - z_ref)) * 1e6
-    print(f"maglab's own error (RK4 x2 vs RK4 x64): {z_max:.2e} um; with 1 sub-step "
-          f"{np.max(np.abs(z_one - z_ref)) * 1e6:.2e} um (issue 4 bound: 0.01 um)")
+    print(f"maglab's own error (RK4 x{SUBSTEPS} vs RK4 x64): {z_max:.2e} um; with 2 sub-steps "
+          f"{np.max(np.abs(z_two - z_ref)) * 1e6:.2e} um (issue 4 bound: 0.01 um)")
     t_proto = float(np.median(proto_t))
-    print(f"prototype kernel (bench_sim_batch.lanes_batch, one lane, RK4 x2): "
+    print(f"prototype kernel (bench_sim_batch.lanes_batch, one lane, RK4 x{SUBSTEPS}): "
           f"{t_proto * 1e3:.1f} ms, {t_ours / t_proto:.1f}x faster than simulate; python-control"
           f" best route / prototype: {float(np.median(peer_t[best_pc])) / t_proto:.0f}x; "
           f"max|dz| vs simulate {proto_dev:.1e} m")
     if args.adaptive:
         t, exact = timed(lambda: pb.simulate(method="adaptive"))
-        print(f"maglab adaptive reference (DOP853 rtol 1e-11): {t:.1f} s; max|dz| RK4 x2 vs it "
+        print(f"maglab adaptive reference (DOP853 rtol 1e-11): {t:.1f} s; max|dz| default vs it "
               f"{np.max(np.abs(z_ours - exact.position)) * 1e6:.2e} um, RK4 x64 vs it "
               f"{np.max(np.abs(z_ref - exact.position)) * 1e6:.2e} um")
 

@@ -26,8 +26,9 @@ rest, with the coil current of its own equilibrium at 10 mm), and its own noise 
     advances a chunk of runs in lock step, sample by sample, so that the independent runs
     fill the CPU's pipelines while one run's RK4 stages wait on exp/atan), written for this
     one plant and loop (fixed sizes, scalars, no delays, quantization, events or
-    disturbances), recording only position and input: a bound on what hand-specialising
-    buys over maglab's general kernel. Its positions are checked against (a).
+    disturbances), recording only position and input, with the C library's exp/atan: what
+    hand-specialising bought before maglab's kernel went SIMD (``maglab.vecmath``, 32 lanes);
+    it is now the slower of the two. Its positions are checked against (a).
 
 The methods are timed round-robin (``--rounds`` rounds, medians), each after a warm-up run.
 Target (issue 4): >= 20,000 traj-s/s on this 2-core machine. ``--profile`` adds the
