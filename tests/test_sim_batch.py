@@ -167,3 +167,34 @@ def test_standard_normals_are_numpys_draws():
     out = np.empty(5)
     standard_normals(legacy, out)
     np.testing.assert_array_equal(out, np.random.RandomState(3).standard_normal(5))
+
+
+@pytest.mark.parametrize("options", [{}, {"record_states": True}, {"lane": 3}])
+def test_kernel_is_loaded_before_the_clock_for_the_very_call_it_serves(setup, options,
+                                                                      monkeypatch):
+    """simulate_batch readies ``run_lanes`` for its argument types before timing; every call
+    that follows must have those types (a mismatch would compile a second specialisation)."""
+    import numba
+
+    import maglab.sim.batch as batch_module
+
+    kernel = batch_module.run_lanes
+    readied, called = [], []
+
+    class Spy:
+        def compile(self, sig):
+            readied.append(sig)
+            return kernel.compile(sig)
+
+        def __call__(self, *args):
+            called.append(tuple(numba.typeof(a) for a in args))
+            return kernel(*args)
+
+    monkeypatch.setattr(batch_module, "run_lanes", Spy())
+    plant, loop = setup
+    batch = simulate_batch(plant, loop, reference_by_name("step"), duration=0.05,
+                           x0=np.tile(np.array([0.0101, 0.0, 0.95]), (5, 1)),
+                           rng=np.random.default_rng(2), **options)
+    assert len(readied) == 1 and len(called) == (2 if options.get("lane") == 3 else 1)
+    assert all(sig == readied[0] for sig in called)
+    assert batch.wall_time > 0 and batch.substeps == 1

@@ -18,12 +18,13 @@ import time as _time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from maglab.errors import ParameterError
 from maglab.linear import equilibrium
 from maglab.sim.actuators import default_actuator
-from maglab.sim.compiled_loop import run_lanes, standard_normals
+from maglab.sim.compiled_loop import ready_standard_normals, run_lanes, standard_normals
 from maglab.sim.engine import (
     ClosedLoop,
     _compiled_ready,
@@ -57,7 +58,8 @@ class BatchResult:
     status : tuple[str, ...] one of ``ok``, ``levitation-lost``, ``stuck-to-coil``, ``diverged``
     u_min, u_max : (N, m) each run's actuator bounds
     wall_time : float
-        Wall time of the worker threads (per-run equilibria, noise draws, the kernel) [s]
+        Wall time of the worker threads (per-run equilibria, noise draws, the kernel) [s];
+        loading the compiled kernel (first batch of a process) comes before it
     substeps : int
         RK4 steps per sample used (chosen from the nominal plant when not given)
     """
@@ -212,6 +214,17 @@ def simulate_batch(plant, loop: ClosedLoop, reference, *, duration: float | None
     kind = plant_kind(plant)
     loop.controller.reset()
 
+    def kernel_args(sl: slice, noise: np.ndarray) -> tuple:
+        """The arguments of :func:`run_lanes` for runs ``sl``."""
+        return (kind, thetas[sl], x0s[sl], idx, noise, *pack.sensors,
+                int(loop.measurement_delay), has_est, xh0s[sl], *pack.estimator, meas_src,
+                meas_idx, *pack.controller, a_mins[sl], a_maxs[sl],
+                float(pack.actuator.quantum or 0.0), int(loop.control_delay), u_inits[sl],
+                refs, dvs[sl] if per_run_dv else dvs, dus, Ts, int(substeps), ip, iv,
+                los[sl], his[sl], bool(stop_on_loss),
+                max(1, int(round(loss_time / Ts))), P[sl], U[sl], X[sl], Y[sl], XH[sl],
+                ev_t[sl], ev_code[sl], lengths[sl], status[sl], contacts[sl], n_ev[sl])
+
     def chunk(start: int) -> None:
         """Runs ``start .. start + lane``: their noise, then the lanes kernel (both release
         the GIL, so the worker threads use every core)."""
@@ -223,14 +236,14 @@ def simulate_batch(plant, loop: ClosedLoop, reference, *, duration: float | None
             noise = np.empty((sl.stop - start, steps, p))
             for i, child in enumerate(children[sl]):
                 standard_normals(child, noise[i])
-        run_lanes(kind, thetas[sl], x0s[sl], idx, noise, *pack.sensors,
-                  int(loop.measurement_delay), has_est, xh0s[sl], *pack.estimator, meas_src,
-                  meas_idx, *pack.controller, a_mins[sl], a_maxs[sl],
-                  float(pack.actuator.quantum or 0.0), int(loop.control_delay), u_inits[sl],
-                  refs, dvs[sl] if per_run_dv else dvs, dus, Ts, int(substeps), ip, iv,
-                  los[sl], his[sl], bool(stop_on_loss),
-                  max(1, int(round(loss_time / Ts))), P[sl], U[sl], X[sl], Y[sl], XH[sl],
-                  ev_t[sl], ev_code[sl], lengths[sl], status[sl], contacts[sl], n_ev[sl])
+        run_lanes(*kernel_args(sl, noise))
+
+    # load the compiled kernels (numba's disk cache, ~0.25 s in a new process) before the
+    # clock starts, so that wall_time is the simulation's own
+    first = slice(0, min(lane, N))
+    run_lanes.compile(tuple(numba.typeof(a) for a in kernel_args(first, np.empty((1, 0, p)))))
+    if children is not None:
+        ready_standard_normals(children[0])
 
     wall0 = _time.perf_counter()
     starts = range(0, N, lane)

@@ -17,12 +17,14 @@ every loop free of gathers over a changing set of lanes.
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 from numba import njit
 
 from maglab.plants.compiled import rhs_lanes
 
-__all__ = ["output_selection", "run_lanes", "standard_normals", "EVENT_CODES"]
+__all__ = ["output_selection", "run_lanes", "standard_normals", "ready_standard_normals",
+           "EVENT_CODES"]
 
 #: ``ev_code`` values of :func:`run_lanes` and their event names.
 EVENT_CODES = {-1: "contact-coil", 1: "contact-floor", -2: "release-coil", 2: "release-floor",
@@ -52,6 +54,12 @@ def output_selection(plant) -> np.ndarray | None:
 def _fill_standard_normal(rng, flat):
     for i in range(flat.size):
         flat[i] = rng.standard_normal()
+
+
+def ready_standard_normals(rng) -> None:
+    """Load (or compile) the kernel of :func:`standard_normals` for generators like ``rng``."""
+    if isinstance(rng, np.random.Generator):
+        _fill_standard_normal.compile((numba.typeof(rng), numba.typeof(np.empty(1))))
 
 
 def standard_normals(rng, out: np.ndarray) -> None:
