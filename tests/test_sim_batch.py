@@ -5,7 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from maglab.errors import ParameterError
+from maglab.errors import InfeasibleOperatingPoint, ParameterError
 from maglab.plants import get_plant
 from maglab.sim import ClosedLoop, default_sensors, reference_by_name, simulate
 from maglab.sim.batch import simulate_batch
@@ -198,3 +198,59 @@ def test_kernel_is_loaded_before_the_clock_for_the_very_call_it_serves(setup, op
     assert len(readied) == 1 and len(called) == (2 if options.get("lane") == 3 else 1)
     assert all(sig == readied[0] for sig in called)
     assert batch.wall_time > 0 and batch.substeps == 1
+
+
+def test_runs_whose_plants_hold_a_position_the_nominal_plant_cannot():
+    """The step count comes from the nominal plant, or from the first run's plant when the
+    nominal one cannot hold the reference's start (a lighter ball at 24 mm, say)."""
+    from maglab.experiments.designs import design_controller
+    from maglab.linear import equilibrium
+    from maglab.sim.references import Constant
+
+    plant = get_plant("inteco-rig")
+    light = dataclasses.replace(plant.params, m=plant.params.m * 0.7)
+    light_plant = dataclasses.replace(plant, params=light)
+    pos = 0.5 * (plant.feasible_positions()[1] + light_plant.feasible_positions()[1])
+    with pytest.raises(InfeasibleOperatingPoint):
+        equilibrium(plant, position=pos)
+    loop = ClosedLoop(controller=design_controller("lqr", light_plant, position=pos, Ts=1e-3))
+    for substeps in (None, 1):
+        batch = simulate_batch(plant, loop, Constant(pos, duration=0.1), params=[light] * 3,
+                               substeps=substeps)
+        assert batch.status == ("ok",) * 3 and batch.substeps == 1
+
+
+def test_batch_runs_equal_simulate_with_the_batch_step_count_when_plants_differ():
+    """agh at Ts = 2 ms with its coil time constant spread: the runs' own default step counts
+    differ (5 for the fastest coil, 4 for the others); run i equals simulate(...,
+    substeps=batch.substeps) to the last bit."""
+    from maglab.experiments.designs import design_controller
+
+    plant = get_plant("agh")
+    loop = ClosedLoop(controller=design_controller("compensator", plant, Ts=2e-3))
+    params = [dataclasses.replace(plant.params, T=plant.params.T * f) for f in (0.9, 1.0, 1.1)]
+    ref = reference_by_name("step")
+    batch = simulate_batch(plant, loop, ref, duration=0.4, params=params)
+    own = [simulate(dataclasses.replace(plant, params=p), loop, ref, duration=0.01)
+           .info["substeps"] for p in params]
+    assert batch.substeps == own[1] and own[0] == own[1] + 1  # the faster coil: one step more
+    for i, p in enumerate(params):
+        serial = simulate(dataclasses.replace(plant, params=p), loop, ref, duration=0.4,
+                          substeps=batch.substeps)
+        np.testing.assert_array_equal(batch.positions[i], serial.position)
+
+
+def test_standard_normals_rejects_arrays_it_cannot_fill_like_numpy():
+    from maglab.sim.compiled_loop import standard_normals
+
+    rng = np.random.default_rng(1)
+    for bad in (np.empty(4, dtype=np.int64), np.empty(4, dtype=np.float32), [0.0, 0.0]):
+        with pytest.raises(ParameterError, match="writable float64"):
+            standard_normals(rng, bad)
+    frozen = np.empty(4)
+    frozen.flags.writeable = False
+    with pytest.raises(ParameterError, match="writable float64"):
+        standard_normals(rng, frozen)
+    strided = np.empty((4, 2))[:, 0]  # not contiguous: numpy's own draws, same numbers
+    standard_normals(rng, strided)
+    np.testing.assert_array_equal(strided, np.random.default_rng(1).standard_normal(4))

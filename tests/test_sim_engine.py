@@ -259,25 +259,29 @@ def test_compiled_right_hand_side_takes_strided_arrays():
                                plant.f(states[:, 0], u[:1]), rtol=1e-12)
 
 
-@pytest.mark.parametrize("name, options, Ts", [
-    ("inteco-rig", {}, 1e-3), ("inteco-rig", {}, 5e-3), ("inteco", {"model": "full"}, 2e-3),
-    ("agh", {}, 1e-3), ("agh", {}, 2e-3), ("agh", {}, 5e-3), ("manna", {}, 1e-3),
-    ("manna", {}, 5e-3)])
-def test_default_substeps_within_0p01_um_on_every_plant_and_period(name, options, Ts):
+@pytest.mark.parametrize("name, options, Ts, off, step", [
+    ("inteco-rig", {}, 1e-3, 0.1, 0.08), ("inteco-rig", {}, 1e-3, -0.5, 0.0),
+    ("inteco-rig", {}, 2.5e-3, -0.5, 0.0), ("inteco-rig", {}, 5e-3, 0.1, 0.08),
+    ("inteco", {"model": "full"}, 2e-3, -0.3, -0.2), ("agh", {}, 1e-3, 0.1, 0.08),
+    ("agh", {}, 2e-3, 0.1, 0.08), ("agh", {}, 5e-3, 0.1, 0.08),
+    ("manna", {}, 1e-3, -0.5, 0.0), ("manna", {}, 5e-3, 0.1, 0.08)])
+def test_default_substeps_within_0p01_um_on_every_plant_and_period(name, options, Ts, off, step):
     """issue 4: at most 0.01 um on position at the samples for the default settings, which
-    choose the RK4 steps per sample from the plant's eigenvalues (h |lambda|max <= 0.1)."""
+    choose the RK4 steps per sample from the plant's eigenvalues (h |lambda|max <= 0.075);
+    starts up to 50 % off the set point, steps up to 20 % (smooth runs: no contact)."""
     plant = get_plant(name, **options)
     lo, hi = plant.position_bounds
     pos = {"agh": 0.015, "manna": lo + 0.3 * (hi - lo)}.get(name, 0.010)
     ctrl = StateFeedback(plant, pos, Ts=Ts)
     x0 = equilibrium(plant, position=pos).x.copy()
-    x0[plant.position_index] = 1.1 * pos
-    ref = Step(initial=pos, final=1.08 * pos, t_step=0.2, duration=0.6)
+    x0[plant.position_index] = (1 + off) * pos
+    ref = Step(initial=pos, final=(1 + step) * pos, t_step=0.2, duration=0.6)
     fast = simulate(plant, ClosedLoop(controller=ctrl), ref, x0=x0)
     exact = simulate(plant, ClosedLoop(controller=ctrl), ref, x0=x0, method="adaptive")
-    assert fast.status == exact.status == "ok"
+    assert fast.status == exact.status == "ok" and not fast.events and not exact.events
     assert np.max(np.abs(fast.position - exact.position)) < 1e-8
     assert fast.info["substeps"] == auto_substeps(plant, equilibrium(plant, position=pos), Ts)
+    assert exact.info["substeps"] is None
 
 
 def test_auto_substeps_from_the_eigenvalues():
@@ -285,8 +289,13 @@ def test_auto_substeps_from_the_eigenvalues():
     op = equilibrium(agh, position=0.015)
     lam = np.abs(np.linalg.eigvals(agh.jacobians(op.x, op.u)[0])).max()  # ~146 1/s
     assert auto_substeps(agh, op, 1e-3) == 2  # h |lambda| = 0.15 in one step
-    assert auto_substeps(agh, op, 5e-3) == int(np.ceil(5e-3 * lam / RK4_STEP_BOUND)) == 8
+    assert auto_substeps(agh, op, 5e-3) == int(np.ceil(5e-3 * lam / RK4_STEP_BOUND)) == 10
+    double = get_plant("inteco", coils="double")  # the lower coil's pole, ~104 1/s
+    assert auto_substeps(double, equilibrium(double, position=0.010), 1e-3) == 2
     assert auto_substeps(inteco, equilibrium(inteco, position=0.010), 1e-3) == 1
     with pytest.raises(ParameterError, match="substeps must be an integer >= 1 or None"):
         simulate(inteco, ClosedLoop(controller=StateFeedback(inteco, 0.010)),
                  Step(initial=0.010, final=0.011, t_step=0.1, duration=0.2), substeps=True)
+    assert simulate(inteco, ClosedLoop(controller=StateFeedback(inteco, 0.010)),
+                    Step(initial=0.010, final=0.011, t_step=0.1, duration=0.2),
+                    substeps=np.int64(3)).info["substeps"] == 3

@@ -33,7 +33,9 @@ def _apply(fn, a):
     return out
 
 
-@pytest.mark.parametrize("lo, hi", [(-1e-3, 1e-3), (-1.0, 1.0), (-40.0, 40.0), (-708.3, 709.7)])
+@pytest.mark.parametrize("lo, hi", [(-1e-3, 1e-3), (-1.0, 1.0), (-40.0, 40.0), (-708.3, 709.7),
+                                    (709.7, 709.782712893384),
+                                    (-708.3964185322641, -708.3)])
 def test_exp_within_one_ulp(lo, hi):
     a = np.random.default_rng(3).uniform(lo, hi, 100_000)
     assert _ulps(_apply(_exp_all, a), np.exp(a)).max() <= 1.0
@@ -56,10 +58,14 @@ def test_atan_at_reduction_boundaries_and_special_values():
 
 
 def test_exp_special_values_and_range_ends():
-    got = _apply(_exp_all, np.array([0.0, -np.inf, np.inf, np.nan, -800.0, 800.0, 709.7, -708.3]))
+    ends = [709.782712893384, -708.3964185322641]  # ln(DBL_MAX), ln(DBL_MIN)
+    got = _apply(_exp_all, np.array([0.0, -np.inf, np.inf, np.nan, -800.0, 800.0, -708.4,
+                                     709.7828, *ends]))
     assert got[0] == 1.0 and got[1] == 0.0 and got[2] == np.inf and np.isnan(got[3])
-    assert got[4] == 0.0 and got[5] == np.inf  # documented: no subnormal results
-    assert _ulps(got[6:], np.exp([709.7, -708.3])).max() <= 1.0
+    assert got[4] == 0.0 and got[5] == np.inf
+    assert got[6] == 0.0 and got[7] == np.inf  # documented: no subnormal results
+    assert np.all(np.isfinite(got[8:])) and np.all(got[8:] >= np.finfo(float).tiny)
+    assert _ulps(got[8:], np.exp(ends)).max() <= 1.0
 
 
 @settings(max_examples=300, deadline=None)

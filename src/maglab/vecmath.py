@@ -11,14 +11,14 @@ In a loop over lanes compiled with ``error_model="numpy"`` they become SIMD code
 per AVX2 instruction): 2.2 ns (exp) and 1.4 ns (atan) per value against 4.8 ns for each of the
 C library's on this machine; one Inteco right-hand side over 16 lanes 11.4 -> 6.1 ns per lane.
 
-Accuracy (tested against numpy over the double range, ``tests/test_vecmath.py``): at most 1 ulp
-from the correctly rounded value, like the C library's.
+Accuracy (tested against numpy, ``tests/test_vecmath.py``): at most 1 ulp from numpy's value,
+for atan over the double range, for exp wherever its result is a normal number.
 
 - :func:`exp`: Cody-Waite reduction ``x = n ln2 + r``, ``|r| <= ln2 / 2``, with ``ln2`` split
   in two parts, then the Taylor polynomial of degree 13 of ``exp(r)`` (truncation below 5e-18
   relative) by Horner's rule, scaled by ``2^n`` built from its bits (as two factors).
-  ``exp(x) = 0`` below ``-708.39`` (where the result would be subnormal), ``inf`` above
-  ``709.78``; NaN stays NaN.
+  ``exp(x) = 0`` below ``ln(DBL_MIN) = -708.396...`` (where the result would be subnormal),
+  ``inf`` above ``ln(DBL_MAX) = 709.782...``; NaN stays NaN.
 - :func:`atan`: the Cephes ``atan`` (S. Moshier): reduction to ``|x| <= tan(pi/8)`` through
   ``pi/2 - atan(1/x)`` or ``pi/4 + atan((x - 1)/(x + 1))``, then a rational approximation of
   degree 4/5 in ``x^2``; the reductions are chosen by selects, so both divisions always run.
@@ -50,8 +50,8 @@ def _float_from_bits(typingctx, bits):
 _LOG2E = 1.4426950408889634
 _LN2_HI = 6.93147180369123816490e-01  # ln 2 = _LN2_HI + _LN2_LO, _LN2_HI exact in 32 bits
 _LN2_LO = 1.90821492927058770002e-10
-_EXP_MIN = -708.39  # exp below: subnormal, returned as 0
-_EXP_MAX = 709.78  # exp above: overflow, returned as inf
+_EXP_MIN = -708.3964185322641  # ln(DBL_MIN): exp below is subnormal, returned as 0
+_EXP_MAX = 709.782712893384  # ln(DBL_MAX): exp above overflows, returned as inf
 _C = [1.0 / math.factorial(i) for i in range(14)]
 _C2, _C3, _C4, _C5, _C6, _C7, _C8, _C9, _C10, _C11, _C12, _C13 = _C[2:]
 

@@ -33,7 +33,7 @@ def register(app: typer.Typer, console) -> None:
         noise: Annotated[str | None, typer.Option(help="Sensor noise: on or off.")] = None,
         seed: Annotated[int, typer.Option(help="Random seed.")] = 1,
         substeps: Annotated[int | None, typer.Option(
-            help="RK4 steps per sample [default: the fewest with h |eig| <= 0.1].")] = None,
+            help="RK4 steps per sample (default: the fewest with h |eig| <= 0.075).")] = None,
         as_json: Annotated[bool, typer.Option("--json", help="JSON on stdout.")] = False,
     ) -> None:
         """Run many closed loops at once (compiled, every core): success rate, error spread."""

@@ -2,10 +2,12 @@
 
 Every run of a batch shares the controller, the estimator and the reference; each has its own
 initial state, its own plant parameters (a Monte Carlo over a preset's uncertainty, say) and its
-own noise stream (``rng.spawn``: run ``i`` equals ``simulate(..., rng=children[i])``, to the
-last bit). The runs are cut into chunks of ``lane`` runs that worker threads (one per core)
-take in turn: a chunk's noise is drawn by numpy, then the chunk runs in lock step in the
-compiled loop of :mod:`maglab.sim.compiled_loop` (both release the GIL). The batch therefore
+own noise stream (``rng.spawn``: run ``i`` equals ``simulate(..., rng=children[i],
+substeps=result.substeps)`` of its plant, to the last bit; the batch takes one RK4 step count
+for all its runs, by default from the nominal plant). The runs are cut into chunks of
+``lane`` runs that worker threads (one per core) take in turn: a chunk's noise is drawn
+(numpy's draws, through numba), then the chunk runs in lock step in the compiled loop of
+:mod:`maglab.sim.compiled_loop` (both release the GIL). The batch therefore
 needs the linear forms the compiled engine needs. Only positions and inputs are kept unless
 ``record_states``: a batch is for statistics over many runs.
 """
@@ -21,7 +23,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from maglab.errors import ParameterError
+from maglab.errors import InfeasibleOperatingPoint, ParameterError
 from maglab.linear import equilibrium
 from maglab.sim.actuators import default_actuator
 from maglab.sim.compiled_loop import ready_standard_normals, run_lanes, standard_normals
@@ -173,9 +175,15 @@ def simulate_batch(plant, loop: ClosedLoop, reference, *, duration: float | None
     per_run_dv = bool(forces) and params is not None
     dvs = (np.empty((N, steps)) if per_run_dv
            else force_accelerations(forces, mass, steps)[None, :])
-    nominal_op = equilibrium(plant, position=r0)
-    shared_op = nominal_op if params is None else None
-    substeps = check_substeps(substeps, plant, nominal_op, Ts, who="simulate_batch")
+    shared_op = equilibrium(plant, position=r0) if params is None else None
+    if substeps is None:  # from the nominal plant, or the first run's if it cannot hold r0
+        try:
+            basis, basis_op = plant, (shared_op if shared_op is not None
+                                      else equilibrium(plant, position=r0))
+        except InfeasibleOperatingPoint:
+            basis = dataclasses.replace(plant, params=params[0])
+            basis_op = equilibrium(basis, position=r0)
+        substeps = check_substeps(None, basis, basis_op, Ts, who="simulate_batch")
 
     def prepare(sl: slice) -> None:
         """Per-run parameters and equilibria of runs ``sl`` (in the worker, so that this

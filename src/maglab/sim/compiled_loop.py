@@ -21,6 +21,7 @@ import numba
 import numpy as np
 from numba import njit
 
+from maglab.errors import ParameterError
 from maglab.plants.compiled import rhs_lanes
 
 __all__ = ["output_selection", "run_lanes", "standard_normals", "ready_standard_normals",
@@ -63,14 +64,19 @@ def ready_standard_normals(rng) -> None:
 
 
 def standard_normals(rng, out: np.ndarray) -> None:
-    """Fill the C-contiguous array ``out`` with ``rng.standard_normal`` draws, in C order.
+    """Fill the writable float64 array ``out`` with ``rng.standard_normal`` draws, in C order.
 
     The same numbers as ``rng.standard_normal(out=out)`` (numba's ``Generator`` support runs
     numpy's ziggurat on the same bit generator; ``tests/test_sim_batch.py`` checks it), 2.6x
     faster here (4.0 ns against 10.4 ns per draw) and without the GIL, so that the batch's
-    worker threads draw their noise in parallel. Generators of other types go through numpy.
+    worker threads draw their noise in parallel; numpy's lock on the bit generator is not
+    taken, so a generator must not be shared between threads (each run has its own).
+    Generators of other types, and arrays that are not C-contiguous, go through numpy.
     """
-    if isinstance(rng, np.random.Generator) and out.flags.c_contiguous and out.dtype == float:
+    if not (isinstance(out, np.ndarray) and out.dtype == np.float64 and out.flags.writeable):
+        raise ParameterError("standard_normals: out must be a writable float64 array, got "
+                             f"{getattr(out, 'dtype', type(out).__name__)}")
+    if isinstance(rng, np.random.Generator) and out.flags.c_contiguous:
         _fill_standard_normal(rng, out.reshape(-1))
     else:
         out[...] = rng.standard_normal(out.shape)

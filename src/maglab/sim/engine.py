@@ -85,10 +85,11 @@ def simulate(plant, loop: ClosedLoop, reference, *, duration: float | None = Non
         The only source of randomness (sensor noise); required when the sensors are noisy.
     method : {"rk4", "adaptive"}
     substeps : int, optional
-        RK4 steps per sample; default (``None``) the fewest with ``h |lambda|max <= 0.1`` at
-        the operating point (:data:`maglab.sim.integrate.RK4_STEP_BOUND`; at Ts = 1 ms one for
-        the Inteco plants and manna, two for agh). The count used is in
-        ``Trajectory.info["substeps"]``.
+        RK4 steps per sample; default (``None``) the fewest with ``h |lambda|max <= 0.075``
+        at the operating point (:data:`maglab.sim.integrate.RK4_STEP_BOUND`; at Ts = 1 ms one
+        for inteco-rig, the full Inteco models and manna, two for agh and the reduced
+        double-coil model). The count used is in ``Trajectory.info["substeps"]`` (``None``
+        with ``method="adaptive"``).
     stop_on_loss : bool
         End the run once the ball has rested on the coil or the floor for ``loss_time`` [s].
     estimator_x0 : (n,), optional
@@ -157,7 +158,8 @@ def simulate(plant, loop: ClosedLoop, reference, *, duration: float | None = Non
         output_names=tuple(s.name for s in plant.outputs),
         position_index=ip, Ts=Ts, u_min=actuator.u_min, u_max=actuator.u_max,
         solve_times=np.array(solve_times) if solve_times else None,
-        info={"wall_time": wall, "method": method, "substeps": substeps,
+        info={"wall_time": wall, "method": method,
+              "substeps": substeps if method == "rk4" else None,
               "compiled_plant": use_compiled, "engine": path},
     )
 

@@ -11,6 +11,7 @@ tests against an adaptive reference (``solve_ivp``, tight tolerances).
 from __future__ import annotations
 
 import math
+import numbers
 
 import numpy as np
 from numba import njit
@@ -22,15 +23,17 @@ from maglab.plants.compiled import rhs
 __all__ = ["rk4_sample", "rk4_inplace", "adaptive_sample", "auto_substeps", "check_substeps",
            "RK4_STEP_BOUND"]
 
-#: ``substeps=None`` takes the fewest RK4 steps per sample with ``h |lambda|max <= 0.1``, lambda
-#: the eigenvalues of ``df/dx`` at the operating point. RK4's error at the samples falls as h^4;
-#: measured against the ``solve_ivp`` reference (step of 8 % from 10 % off, state feedback), the
-#: position error at ``h |lambda|max`` = 0.1 is 2.8e-3 um (inteco-rig), 4.7e-3 um (manna), below
-#: 1e-3 um (agh), under the 0.01 um of issue 4; at 0.2 the inteco-rig reaches 4.8e-2 um. At
-#: Ts = 1 ms this is one step for the Inteco plants (h |lambda| = 0.04; error 6e-5 um) and for
-#: manna (0.05), two for agh (0.15; its coil pole). ``tests/test_sim_engine.py`` checks the
-#: bound for Ts from 1 to 5 ms.
-RK4_STEP_BOUND = 0.1
+#: ``substeps=None`` takes the fewest RK4 steps per sample with ``h |lambda|max <= 0.075``,
+#: lambda the eigenvalues of ``df/dx`` at the operating point. RK4's error at the samples falls
+#: as h^4. Measured against the ``solve_ivp`` reference (state feedback and LQI, smooth runs):
+#: at Ts = 1 ms one step for inteco-rig, the full model and manna (h |lambda| = 0.04-0.05),
+#: two for agh (0.15) and the reduced double-coil model (0.10): at most 3e-3 um for offsets up
+#: to 50 %; at Ts = 2 ms with a 30-50 % offset one step would give 0.011-0.054 um on the Inteco
+#: plants (h |lambda| = 0.08), hence the bound below 0.08. ``tests/test_sim_engine.py`` checks
+#: the 0.01 um of issue 4 for Ts from 1 to 5 ms. Not covered: runs with contact (the ball at the
+#: coil face or the floor), where a fixed step locates the contact within one step (errors of
+#: 0.1-100 um against the adaptive reference; more ``substeps`` reduce them).
+RK4_STEP_BOUND = 0.075
 
 
 def auto_substeps(plant, op, Ts: float) -> int:
@@ -39,7 +42,8 @@ def auto_substeps(plant, op, Ts: float) -> int:
     A = np.asarray(plant.jacobians(np.asarray(op.x, float), np.asarray(op.u, float))[0])
     lam = float(np.abs(np.linalg.eigvals(A)).max()) if A.size else 0.0
     if not math.isfinite(lam):
-        return 1
+        raise ParameterError(f"{plant.name}: the Jacobian at the operating point is not finite; "
+                             "give substeps explicitly")
     return max(1, math.ceil(Ts * lam / RK4_STEP_BOUND - 1e-9))
 
 
@@ -47,10 +51,11 @@ def check_substeps(substeps, plant, op, Ts: float, *, who: str) -> int:
     """``substeps`` as given (an integer >= 1), or :func:`auto_substeps` for ``None``."""
     if substeps is None:
         return auto_substeps(plant, op, Ts)
-    if isinstance(substeps, bool) or not (isinstance(substeps, int) and substeps >= 1):
+    if isinstance(substeps, bool) or not (isinstance(substeps, numbers.Integral)
+                                          and substeps >= 1):
         raise ParameterError(f"{who}: substeps must be an integer >= 1 or None (chosen from the "
                              f"plant's eigenvalues), got {substeps!r}")
-    return substeps
+    return int(substeps)
 
 
 def rk4_sample(f, x, u, dv, Ts, substeps, ip, iv, lo, hi):
