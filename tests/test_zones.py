@@ -45,7 +45,7 @@ def test_table_6_1_discrepancy_on_the_thesis_model(agh):
     # Table 6.1 vs the model, with the rig's sensor chain (Table 4.1 characteristic, 12-bit
     # converter, noise): PID and compensator bring the ball back from the coil face (14.9 mm
     # up, to the resolution) and from the floor (9.9 mm down); RST has the narrowest zone,
-    # +-4.5 mm (Table 6.1: 5 mm, the widest). The thesis's ordering is not a property of its
+    # +-4.75 mm (Table 6.1: 5 mm, the widest). The thesis's ordering is not a property of its
     # model, whose coil pulls with ~23 mg at 15 mm where the rig's reached 4.4 mg.
     # RST's upper edge is sensitive to the integration at the 1e-10 m level (the 12-bit steps
     # decide; measured with 2/3/4/8 RK4 steps per sample: 4.56/4.50/4.75/5.12 mm, beyond it

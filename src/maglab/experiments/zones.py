@@ -30,7 +30,7 @@ Table 4.1, u in 0..10 V; ``tests/test_zones.py`` records it), ``initial`` mode:
 * ideal sensors, or the sensor chain of :func:`maglab.sim.default_sensors` (Table 4.1
   characteristic, 12-bit converter) without noise: every design (PID, compensator, RST)
   survives the whole travel, from the coil face (15 mm up) to the floor (10 mm down);
-* with the chain's noise: PID and compensator the whole travel, RST +-4.5 mm (up; the edge
+* with the chain's noise: PID and compensator the whole travel, RST +-4.75 mm (up; the edge
   moves with the integration at the 1e-10 m level, as the 12-bit steps decide: 4.5-5.1 mm
   for 2-8 RK4 steps per sample, with runs farther up that survive again): the narrowest,
   where Table 6.1 has it the widest (+-5 mm). The table's ordering is not a property of the
