@@ -11,8 +11,10 @@ on structure-of-arrays state (signal first, lane last): each linear step of the 
 estimator and controller is one contiguous loop over the lanes (vectorised), and each RK4
 stage evaluates the right-hand side of every lane in turn, so that the lanes' exp/atan
 latency chains overlap in the CPU's pipelines. A single run is one lane. A lane that stops
-(divergence, loss of levitation) is no longer recorded; it is still computed, which keeps
-every loop free of gathers over a changing set of lanes.
+(divergence, loss of levitation) is still computed and recorded, which keeps every loop free
+of branches and of gathers over a changing set of lanes: its samples from ``k_end`` on are
+not its run's, and the callers cut them (``simulate``) or hold its last value
+(``simulate_batch``).
 """
 
 from __future__ import annotations
@@ -128,8 +130,9 @@ def run_lanes(kind, thetas, x0s, out_idx, noise, stds, s_quant, s_low, s_high, s
 
     Outputs per lane: ``P[l, k]`` position and ``U[l, k]`` applied input at every sample;
     ``X``, ``Y``, ``XH`` states, measurements and estimates when their second axis is
-    ``steps`` (length 0: not recorded); ``ev_t``/``ev_code`` ``(L, E)`` events (codes in
-    :data:`EVENT_CODES`), ``n_ev``; ``k_end`` samples run, ``status`` (0 ok, 1 diverged),
+    ``steps`` (length 0: not recorded), for every sample of every lane (a stopped lane's
+    samples from ``k_end[l]`` on are not its run's); ``ev_t``/``ev_code`` ``(L, E)`` events
+    (codes in :data:`EVENT_CODES`), ``n_ev``; ``k_end`` samples run, ``status`` (0 ok, 1 diverged),
     ``contact`` at the end (-1 coil, 0 free, +1 floor).
     """
     L, n = x0s.shape
@@ -325,20 +328,30 @@ def run_lanes(kind, thetas, x0s, out_idx, noise, stds, s_quant, s_low, s_high, s
             for j in range(L):
                 up[i, j] = ua[j] + dki
                 u_prev[i, j] = ua[j]
+        # every lane is recorded, stopped or not (no branch in these loops): a lane's samples
+        # from k_end on are not its run's, and the callers cut or hold them
+        src = xs[ip]
         for j in range(L):
-            if alive[j]:
-                P[j, k] = xs[ip, j]
-                for i in range(m):
-                    U[j, k, i] = u_prev[i, j]
-                if rec_x:
-                    for i in range(n):
-                        X[j, k, i] = xs[i, j]
-                if rec_y:
-                    for q in range(p):
-                        Y[j, k, q] = ybuf[slot, q, j]
-                if rec_xh:
-                    for i in range(n):
-                        XH[j, k, i] = xh[i, j]
+            P[j, k] = src[j]
+        for i in range(m):
+            src = u_prev[i]
+            for j in range(L):
+                U[j, k, i] = src[j]
+        if rec_x:
+            for i in range(n):
+                src = xs[i]
+                for j in range(L):
+                    X[j, k, i] = src[j]
+        if rec_y:
+            for q in range(p):
+                src = ybuf[slot, q]
+                for j in range(L):
+                    Y[j, k, q] = src[j]
+        if rec_xh:
+            for i in range(n):
+                src = xh[i]
+                for j in range(L):
+                    XH[j, k, i] = src[j]
         for i in range(n):
             for j in range(L):
                 xnext[i, j] = xs[i, j]
@@ -386,6 +399,17 @@ def run_lanes(kind, thetas, x0s, out_idx, noise, stds, s_quant, s_low, s_high, s
         for i in range(n):
             for j in range(L):
                 xs[i, j] = xnext[i, j]
+        # the lanes that need a look (alive and non-finite, in contact, or changing contact),
+        # found by one branch-free pass; the scalar pass below runs only when there are some
+        attention = 0
+        for j in range(L):
+            probe = 0.0
+            for i in range(n):
+                probe += xnext[i, j] * 0.0  # NaN unless every state is finite
+            look = (probe != probe) | (clamp[j] != 0) | (contact[j] != 0)
+            attention += 1 if (look & alive[j]) else 0
+        if attention == 0:
+            continue
         for j in range(L):
             if not alive[j]:
                 continue
