@@ -254,3 +254,23 @@ def test_standard_normals_rejects_arrays_it_cannot_fill_like_numpy():
     strided = np.empty((4, 2))[:, 0]  # not contiguous: numpy's own draws, same numbers
     standard_normals(rng, strided)
     np.testing.assert_array_equal(strided, np.random.default_rng(1).standard_normal(4))
+
+
+@pytest.mark.parametrize("name, position", [("inteco-rig", 0.010), ("agh", 0.015),
+                                            ("manna", 0.02)])
+def test_batch_equilibria_are_the_operating_points(name, position):
+    """The batch's per-run equilibria (the plant's solver, the residual checked compiled) are
+    ``maglab.linear.equilibrium``'s, and a point that is not one is refused as it refuses."""
+    from maglab.linear import equilibrium
+    from maglab.sim.batch import _run_equilibrium
+    from maglab.sim.kernels import plant_kind, plant_theta
+
+    plant = get_plant(name)
+    op = equilibrium(plant, position=position)
+    got = _run_equilibrium(plant, position, plant_kind(plant), plant_theta(plant))
+    np.testing.assert_array_equal(got.x, op.x)
+    np.testing.assert_array_equal(got.u, op.u)
+    wrong = plant_theta(plant).copy()
+    wrong[0] *= 2.0  # a parameter vector that is not this plant's: f != 0 at its equilibrium
+    with pytest.raises(InfeasibleOperatingPoint, match="not an equilibrium"):
+        _run_equilibrium(plant, position, plant_kind(plant), wrong)

@@ -19,12 +19,14 @@ import os
 import time as _time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from types import SimpleNamespace
 
 import numba
 import numpy as np
 
 from maglab.errors import InfeasibleOperatingPoint, ParameterError
 from maglab.linear import equilibrium
+from maglab.plants.compiled import rhs
 from maglab.sim.actuators import default_actuator
 from maglab.sim.compiled_loop import ready_standard_normals, run_lanes, standard_normals
 from maglab.sim.engine import (
@@ -96,6 +98,21 @@ class BatchResult:
 
     def success_fraction(self) -> float:
         return float(np.mean([s == "ok" for s in self.status]))
+
+
+def _run_equilibrium(run_plant, position: float, kind: int, theta: np.ndarray):
+    """``maglab.linear.equilibrium(run_plant, position=position)`` for a batch run: the plant's
+    own solver with the residual checked by the compiled right-hand side (``x``, ``u`` only;
+    70 -> 15 us a run, Python time that the worker threads would otherwise queue on)."""
+    x, u = (np.asarray(v, dtype=float) for v in run_plant.equilibrium(position=position))
+    residual = np.empty(x.size)
+    rhs(kind, theta, x, u, residual)
+    worst = float(np.max(np.abs(residual)))
+    if not np.isfinite(worst) or worst > 1e-6 * (1.0 + float(np.max(np.abs(x)))):
+        raise InfeasibleOperatingPoint(
+            f"{run_plant.name}: computed point is not an equilibrium (max |f| = {worst:.3g})",
+            reason="not an equilibrium")
+    return SimpleNamespace(x=x, u=u)
 
 
 def simulate_batch(plant, loop: ClosedLoop, reference, *, duration: float | None = None,
@@ -193,7 +210,8 @@ def simulate_batch(plant, loop: ClosedLoop, reference, *, duration: float | None
                 op, thetas[i] = shared_op, theta0
             else:
                 run_plant = dataclasses.replace(plant, params=params[i])
-                op, thetas[i] = equilibrium(run_plant, position=r0), plant_theta(run_plant)
+                thetas[i] = plant_theta(run_plant)
+                op = _run_equilibrium(run_plant, r0, kind, thetas[i])
                 los[i], his[i] = run_plant.position_bounds
                 if loop.actuator is None:
                     run_actuator = default_actuator(run_plant)
