@@ -212,11 +212,12 @@ def rhs_inline(kind, TH, j, X, U, K):
         _manna_rhs(TH, j, X, U, K)
 
 
-@njit(inline="always", error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy")
 def rhs_lanes(kind, TH, X, U, K):
     """``K[:, j] = f(X[:, j], U[:, j])`` with ``TH[:, j]`` for every lane ``j`` of ``X (n, L)``:
     the plant kind chosen once, then one loop over the lanes per kind, which LLVM vectorises
-    (the simulator's RK4 stages, inlined into them)."""
+    (the simulator's RK4 stages). Called, not inlined: inlined into the four stages, the six
+    kinds' SIMD loops took LLVM 90 s to compile (15 s as a call) for ~4 ns per run-sample."""
     L = X.shape[1]
     if kind == INTECO:
         for j in range(L):
