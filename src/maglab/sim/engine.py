@@ -107,8 +107,6 @@ def simulate(plant, loop: ClosedLoop, reference, *, duration: float | None = Non
         raise ParameterError(f"simulate: engine must be auto, python or compiled, got {engine!r}")
     if method not in SIM_METHODS:
         raise ParameterError(f"simulate: unknown method {method!r}; allowed: {SIM_METHODS}")
-    if substeps is not None:  # checked before any work; None is resolved below
-        check_substeps(substeps, None, None, 0.0, who="simulate")
     Ts, duration = check_loop(plant, loop, reference, duration, who="simulate")
     steps = int(round(duration / Ts))
     n, m = len(plant.states), len(plant.inputs)
