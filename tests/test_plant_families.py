@@ -125,16 +125,21 @@ def test_agh_dac_from_a_file(tmp_path):
     assert default_actuator(get_plant("agh")).quantum is None
 
 
-def test_magnetoshield_levitates_from_its_file_in_python():
+def test_magnetoshield_levitates_from_its_file_compiled_as_in_python():
+    """The compiled loop (the family's kernel, the Hall characteristic, the 8-bit D/A) gives
+    the Python loop's run."""
     plant = load_plant_file(SHIELD)
     controller = design_controller("lqi", plant)
     estimator = design_estimator("kf", plant)
     loop = ClosedLoop(controller=controller, estimator=estimator, sensors=default_sensors(plant))
     ref = Step(initial=0.0145, final=0.0135, t_step=0.05, duration=0.35)
-    with pytest.raises(ParameterError, match="magnetoshield family has no compiled kernel"):
-        simulate(plant, loop, ref, rng=np.random.default_rng(3), engine="compiled")
+    slow = simulate(plant, loop, ref, rng=np.random.default_rng(3), engine="python")
     tr = simulate(plant, loop, ref, rng=np.random.default_rng(3))
-    assert tr.info["engine"] == "python-loop" and tr.status == "ok"
+    assert tr.info["engine"] == "compiled-loop" and tr.status == "ok"
+    assert slow.status == "ok" and slow.states.shape == tr.states.shape
+    np.testing.assert_allclose(tr.states, slow.states, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(tr.measurements, slow.measurements, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(tr.inputs, slow.inputs, rtol=0, atol=1e-12)
     assert abs(tr.position[-1] - 0.0135) < 1e-4  # on the new set point within 0.1 mm
     assert np.all((tr.position > 0.0125) & (tr.position < 0.0155))
     applied = tr.inputs[:, 0]
@@ -155,7 +160,7 @@ def test_magnetoshield_end_to_end_from_the_command_line(capsys, tmp_path):
                  "--json"]) == 0
     run = json.loads(capsys.readouterr().out)
     # 0.4 s: too short for the verdict's settled window (its tracking is asserted here)
-    assert run["status"] not in LOSS_STATUSES and run["engine"] == "python-loop"
+    assert run["status"] not in LOSS_STATUSES and run["engine"] == "compiled-loop"
     assert run["metrics"]["max_abs_error"] < 2e-4
     # the default reference (the Inteco rig's stairs, 8-12 mm) lies outside the travel
     assert main(["simulate", "--plant-file", str(SHIELD), "--controller", "lqi"]) == 2
@@ -163,10 +168,11 @@ def test_magnetoshield_end_to_end_from_the_command_line(capsys, tmp_path):
         capsys.readouterr().err
     assert main(["plants", "--json"]) == 0
     assert "magnetoshield" in capsys.readouterr().out
-    # the batch needs the compiled loop, which a family without a kernel does not have
+    # the batch runs the family's compiled kernel
     assert main(["batch", "--plant-file", str(SHIELD), "--controller", "lqi", "--estimator",
-                 "kf", "--runs", "2", "--reference", "14mm"]) == 2
-    assert "no compiled kernel" in capsys.readouterr().err
+                 "kf", "--runs", "2", "--reference", "14mm", "--json"]) == 0
+    batch = json.loads(capsys.readouterr().out)
+    assert batch["status_counts"] == {"ok": 2}
 
 
 def test_a_user_family_from_a_preset_file(tmp_path):

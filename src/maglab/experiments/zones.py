@@ -88,7 +88,7 @@ _DEFAULT_CONTROLLERS = {
     # the rig's designs of the data README (MPC takes about 10 s a zone: ask for it)
     "inteco": ("pid-antiwindup", "pid-scheduled", "lqr-tracking", "lqi"),
     "manna": ("place", "lqr-tracking", "lqi"),
-    # AutomationShield's PID example and our LQI (the Python loop: no compiled kernel)
+    # AutomationShield's PID example and our LQI
     "magnetoshield": ("pid", "lqi"),
 }
 

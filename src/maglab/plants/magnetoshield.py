@@ -43,8 +43,9 @@ R1/R2 MOSFET stage's nonlinear level-to-voltage map, which the API inverts, is n
 the levels are uniform in voltage. ``u_max = 10 V`` is the R3 API's default output range
 (``voltageRef``).
 
-This family has no compiled kernel: ``maglab simulate`` runs it in the Python loop (and
-``engine="compiled"`` says so).
+The compiled kernel (:mod:`maglab.plants.magnetoshield_kernel`, the parameter vector
+:data:`MAGNETOSHIELD_THETA`) runs it in the compiled loop, the batch, the virtual rig and the
+EKF/NMPC models like the other families; the Hall characteristic is read there too.
 """
 
 from __future__ import annotations
@@ -56,12 +57,12 @@ import numpy as np
 
 from maglab.errors import InfeasibleOperatingPoint, ParameterError
 from maglab.plants.base import Signal, as_state_input, check_params, position_target
-from maglab.plants.family import ActuatorSpec, SensorSpec
+from maglab.plants.family import ActuatorSpec, ParamVector, SensorSpec
 from maglab.plants.sensors import HallPositionSensor
 from maglab.validation import integer
 
 __all__ = ["MagnetoShieldParams", "MagnetoShieldPlant", "magnetoshield_sensors",
-           "magnetoshield_actuator"]
+           "magnetoshield_actuator", "MAGNETOSHIELD_THETA"]
 
 
 @dataclass(frozen=True)
@@ -165,6 +166,9 @@ class MagnetoShieldParams:
                                   x_max=self.y_max)
 
 
+MAGNETOSHIELD_THETA = ParamVector.of(MagnetoShieldParams)
+
+
 def magnetoshield_sensors(plant, noise: bool) -> tuple[SensorSpec, ...]:
     """The position through the Hall characteristic and the converter (noise in volts), the
     current through the current-sense gain and the same converter."""
@@ -221,7 +225,7 @@ class MagnetoShieldPlant:
         p = self.params
         if (type(x) is np.ndarray and x.shape == (3,) and type(u) is np.ndarray
                 and u.shape == (1,)):
-            # one state (the simulator's Python loop, the family having no compiled kernel):
+            # one state (the simulator's Python loop, e.g. under a nonlinear controller):
             # scalar arithmetic, 5 us a call against 46 us on the broadcasting path below
             y, v, i = (float(c) for c in x)
             y4 = y * y * y * y

@@ -27,6 +27,7 @@ from maglab.plants.agh import (
 from maglab.plants.family import PlantFamily
 from maglab.plants.inteco import INTECO_THETA, IntecoParams, IntecoPlant, inteco_sensors
 from maglab.plants.magnetoshield import (
+    MAGNETOSHIELD_THETA,
     MagnetoShieldParams,
     MagnetoShieldPlant,
     magnetoshield_actuator,
@@ -153,8 +154,8 @@ register_family(PlantFamily(
 register_family(PlantFamily(
     "magnetoshield", MagnetoShieldPlant, MagnetoShieldParams,
     build=lambda params, name, **o: MagnetoShieldPlant(params=params, name=name),
-    sensors=magnetoshield_sensors, actuator=magnetoshield_actuator,
-    mass=lambda p: p.m))  # no compiled kernel: the simulator's Python loop runs it
+    theta=MAGNETOSHIELD_THETA, kernel="maglab.plants.magnetoshield_kernel",
+    sensors=magnetoshield_sensors, actuator=magnetoshield_actuator, mass=lambda p: p.m))
 register_family(PlantFamily(
     "platen", PlatenPlant, PlatenParams,
     build=lambda params, name, **o: PlatenPlant(params=params, name=name),

@@ -2,9 +2,10 @@
 
 Used by :func:`maglab.sim.simulate` (one run) and :func:`maglab.sim.simulate_batch` (chunks of
 runs) when the plant has a compiled kernel and an output map that selects states, the
-controller (and estimator) provide ``linear_form()``, and the sensors have no nonlinear
-characteristic. The random draws, the reference and the disturbances are precomputed in
-Python in the same order as the Python loop, so every path gives the same run.
+controller (and estimator) provide ``linear_form()``, and the sensors' characteristics, if
+any, are polynomial or Hall ones (:data:`maglab.sim.kernel_inputs.CHARACTERISTIC_CODES`).
+The random draws, the reference and the disturbances are precomputed in Python in the same
+order as the Python loop, so every path gives the same run.
 
 :func:`run_lanes` advances ``L`` independent runs ("lanes") in lock step, sample by sample,
 on structure-of-arrays state (signal first, lane last): each linear step of the sensors,
@@ -108,6 +109,22 @@ def _inverse_characteristic(v, q, coef, dcoef, unit, xmin, xmax, grid, table):
     return x
 
 
+@njit(inline="always", error_model="numpy")
+def _hall_voltage(x, q, coef, xmin, xmax):
+    """Voltage [V] of the Hall sensor of output ``q`` at position ``x`` [m], as
+    ``HallPositionSensor.voltage``: ``offset - S (x / p1)^(1/p2)``, ``x`` saturated."""
+    xc = min(max(x, xmin[q]), xmax[q])
+    return coef[q, 0] - coef[q, 1] * (xc / coef[q, 2]) ** (1.0 / coef[q, 3])
+
+
+@njit(inline="always", error_model="numpy")
+def _hall_position(v, q, coef, xmin, xmax):
+    """Position [m] of Hall voltage ``v``, as ``HallPositionSensor.position`` (the API's
+    ``p1 ((offset - v) / S)^p2``, saturated to the range)."""
+    b = max((coef[q, 0] - v) / coef[q, 1], 0.0)
+    return min(max(coef[q, 2] * b ** coef[q, 3], xmin[q]), xmax[q])
+
+
 @njit(cache=True, nogil=True, error_model="numpy")
 def run_lanes(mode, kind, inputs):
     """Run the lanes of ``inputs`` (:class:`maglab.sim.kernel_inputs.KernelInputs`) over
@@ -116,7 +133,7 @@ def run_lanes(mode, kind, inputs):
     ``mode`` is :data:`~maglab.plants.compiled.LANES` (any number of lanes) or
     :data:`~maglab.plants.compiled.ONE_LANE` (exactly one); ``kind`` the plant family's kernel
     kind (:func:`maglab.plants.compiled.kernel_spec`); numba compiles one specialisation per
-    mode and family. Each sample: the sensors (with the polynomial characteristic, noise,
+    mode and family. Each sample: the sensors (with the polynomial or Hall characteristic, noise,
     quantization, saturation), the measurement delay, the estimator form, the controller form
     (conditional integration, back-calculation, first-sample states), the actuator (clip,
     quantum) and the command delay, then ``substeps`` RK4 steps
@@ -198,10 +215,14 @@ def run_lanes(mode, kind, inputs):
             row = out_idx[q]
             for j in range(L):
                 ybuf[slot, q, j] = xs[row, j]
-            if s_char[q]:  # through the sensor polynomial: noise and steps in volts
+            ck = s_char[q]
+            if ck == 1:  # through the sensor polynomial: noise and steps in volts
                 for j in range(L):
                     ybuf[slot, q, j] = _polyval(
                         min(max(ybuf[slot, q, j], s_xmin[q]), s_xmax[q]) / s_unit[q], s_coef[q])
+            elif ck == 2:  # through the Hall sensor's field: noise and steps in volts
+                for j in range(L):
+                    ybuf[slot, q, j] = _hall_voltage(ybuf[slot, q, j], q, s_coef, s_xmin, s_xmax)
             if noisy:
                 sd = stds[q]
                 for j in range(L):
@@ -210,11 +231,14 @@ def run_lanes(mode, kind, inputs):
                 qq = s_quant[q]
                 for j in range(L):
                     ybuf[slot, q, j] = np.round(ybuf[slot, q, j] / qq) * qq
-            if s_char[q]:
+            if ck == 1:
                 for j in range(L):
                     ybuf[slot, q, j] = _inverse_characteristic(
                         ybuf[slot, q, j], q, s_coef, s_dcoef, s_unit, s_xmin, s_xmax, s_grid,
                         s_table)
+            elif ck == 2:
+                for j in range(L):
+                    ybuf[slot, q, j] = _hall_position(ybuf[slot, q, j], q, s_coef, s_xmin, s_xmax)
             lo_q, hi_q = s_low[q], s_high[q]
             for j in range(L):
                 v = ybuf[slot, q, j]

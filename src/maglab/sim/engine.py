@@ -26,7 +26,6 @@ from maglab.linear.checks import check_plant
 from maglab.linear.forms import EstimatorForm
 from maglab.plants.compiled import ONE_LANE, kernel_spec
 from maglab.plants.registry import find_family
-from maglab.plants.sensors import PolynomialPositionSensor
 from maglab.sim.actuators import Actuator, Disturbance, default_actuator
 from maglab.sim.integrate import (
     adaptive_sample,
@@ -35,6 +34,7 @@ from maglab.sim.integrate import (
     rk4_inplace,
     rk4_sample,
 )
+from maglab.sim.kernel_inputs import characteristic_code
 from maglab.sim.kernels import has_kernel, mechanics, python_rhs
 from maglab.sim.sensors import SensorModel
 from maglab.sim.setpoints import setpoint_warnings
@@ -116,7 +116,7 @@ def simulate(plant, loop: ClosedLoop, reference, *, duration: float | None = Non
     engine : {"auto", "python", "compiled"}
         ``"compiled"`` runs the whole loop in numba (needs ``linear_form()`` on the controller
         and estimator, a built-in plant and sensors whose characteristic, if any, is a
-        PolynomialPositionSensor);
+        PolynomialPositionSensor or a HallPositionSensor);
         ``"auto"`` uses it when possible. Both give the same run.
     limits : VerdictLimits
         What an ``ok`` run must meet (:mod:`maglab.sim.verdict`): ``Trajectory.status`` is
@@ -470,12 +470,11 @@ def compiled_plan(plant, loop, *, method: str = "rk4"):
     if loop.sensors is not None:
         names = [o.name for o in plant.outputs]
         for q, s in enumerate(loop.sensors.outputs):
-            if s.characteristic is not None and not isinstance(s.characteristic,
-                                                               PolynomialPositionSensor):
+            if characteristic_code(s.characteristic) is None:
                 out = names[q] if q < len(names) else f"output {q}"
                 return None, (f"the sensor of {out!r} has a "
                               f"{type(s.characteristic).__name__} characteristic; only a "
-                              "PolynomialPositionSensor runs compiled")
+                              "PolynomialPositionSensor or a HallPositionSensor runs compiled")
     for role, obj in (("controller", ctrl), ("estimator", est)):
         if obj is not None and not hasattr(obj, "linear_form"):
             return None, f"the {role} {type(obj).__name__} has no linear_form()"

@@ -20,12 +20,21 @@ from typing import NamedTuple
 
 import numpy as np
 
-from maglab.plants.sensors import INVERSE_GRID
+from maglab.plants.sensors import INVERSE_GRID, HallPositionSensor, PolynomialPositionSensor
 from maglab.sim.actuators import default_actuator
 
 __all__ = ["PlantLanes", "SensorInputs", "EstimatorInputs", "ControllerInputs",
            "ActuatorInputs", "RunInputs", "LoopOutputs", "KernelInputs", "kernel_inputs",
-           "lanes", "loop_outputs", "PER_LANE"]
+           "lanes", "loop_outputs", "PER_LANE", "CHARACTERISTIC_CODES", "characteristic_code"]
+
+#: ``SensorInputs.char_kind`` codes: the static characteristic an output is read through.
+CHARACTERISTIC_CODES = {None: 0, PolynomialPositionSensor: 1, HallPositionSensor: 2}
+
+
+def characteristic_code(characteristic) -> int | None:
+    """The code of ``characteristic`` in :data:`CHARACTERISTIC_CODES` (its exact type), or
+    ``None`` when the compiled loop has no transcription of it."""
+    return CHARACTERISTIC_CODES.get(None if characteristic is None else type(characteristic))
 
 
 class PlantLanes(NamedTuple):
@@ -43,8 +52,9 @@ class SensorInputs(NamedTuple):
     quantum: np.ndarray  # (p,) 0: none
     low: np.ndarray  # (p,) saturation of the reading (-inf: none)
     high: np.ndarray  # (p,) (+inf: none)
-    has_char: np.ndarray  # (p,) bool: read through a polynomial position characteristic
-    coef: np.ndarray  # (p, w) its ascending coefficients
+    char_kind: np.ndarray  # (p,) int: the characteristic read through (CHARACTERISTIC_CODES)
+    coef: np.ndarray  # (p, w) polynomial: its ascending coefficients; Hall: offset [V],
+    #                   sensitivity [V/G], p1 [m], p2 (y = p1 (B/G)^p2)
     dcoef: np.ndarray  # (p, w) those of its derivative
     unit: np.ndarray  # (p,) position unit of its argument [m]
     x_min: np.ndarray  # (p,)
@@ -156,14 +166,18 @@ def _sensor_inputs(plant, loop, out_idx) -> SensorInputs:
     low = np.array([-inf if s.low is None else s.low for s in outs]) if outs else np.full(p, -inf)
     high = np.array([inf if s.high is None else s.high for s in outs]) if outs else np.full(p, inf)
     chars = [s.characteristic for s in outs] if outs else [None] * p
-    width = max([len(c.coefficients) for c in chars if c is not None], default=1)
-    has_char = np.array([c is not None for c in chars], dtype=np.bool_)
+    codes = np.array([characteristic_code(c) for c in chars], dtype=np.int64)
+    width = max([len(c.coefficients) if k == 1 else 4 for c, k in zip(chars, codes, strict=True)
+                 if k], default=1)
     coef, dcoef = np.zeros((p, width)), np.zeros((p, width))
     unit, x_min, x_max = np.ones(p), np.zeros(p), np.zeros(p)
-    grids = INVERSE_GRID if has_char.any() else 1
+    grids = INVERSE_GRID if np.any(codes == 1) else 1
     grid, table = np.zeros((p, grids)), np.zeros((p, grids))
     for q, c in enumerate(chars):
-        if c is None:
+        if codes[q] == 2:  # HallPositionSensor: its four constants, as it computes them
+            coef[q, :4] = c.offset, c.sensitivity, c.p1 * 1e-3, c.p2
+            x_min[q], x_max[q] = c.x_min, c.x_max
+        if codes[q] != 1:
             continue
         cq = np.asarray(c.coefficients, dtype=float)
         coef[q, :cq.size] = cq
@@ -172,7 +186,7 @@ def _sensor_inputs(plant, loop, out_idx) -> SensorInputs:
         unit[q], x_min[q], x_max[q] = c.position_unit, c.x_min, c.x_max
         grid[q] = np.linspace(c.x_min, c.x_max, grids)  # as PolynomialPositionSensor.position
         table[q] = c.voltage(grid[q])
-    return SensorInputs(_own(out_idx, np.int64), stds, quant, low, high, has_char, coef, dcoef,
+    return SensorInputs(_own(out_idx, np.int64), stds, quant, low, high, codes, coef, dcoef,
                         unit, x_min, x_max, grid, table, int(loop.measurement_delay))
 
 
