@@ -162,8 +162,10 @@ def test_magnetoshield_end_to_end_from_the_command_line(capsys, tmp_path):
     # 0.4 s: too short for the verdict's settled window (its tracking is asserted here)
     assert run["status"] not in LOSS_STATUSES and run["engine"] == "compiled-loop"
     assert run["metrics"]["max_abs_error"] < 2e-4
-    # the default reference (the Inteco rig's stairs, 8-12 mm) lies outside the travel
-    assert main(["simulate", "--plant-file", str(SHIELD), "--controller", "lqi"]) == 2
+    # the Inteco rig's stairs (8-12 mm) lie outside the travel; the family's own staircase
+    # (AutomationShield's 13-15 mm) is the default
+    assert main(["simulate", "--plant-file", str(SHIELD), "--controller", "lqi", "--reference",
+                 "stairs"]) == 2
     assert "starts at 10 mm, outside my-magnetoshield's travel [12, 17] mm" in \
         capsys.readouterr().err
     assert main(["plants", "--json"]) == 0

@@ -36,8 +36,9 @@ def register(app: typer.Typer, console) -> None:
         coils: CoilsOption = None,
         controller: Annotated[str, typer.Option(help="Controller name or .toml.")] = "lqi",
         estimator: Annotated[str, typer.Option(help="Estimator name or .toml.")] = "kf",
-        reference: Annotated[str, typer.Option(help="Reference name or file:PATH.")
-                             ] = "stairs",
+        reference: Annotated[str | None, typer.Option(
+            help="Reference name or file:PATH (default: the plant family's standard test).")
+        ] = None,
         duration: Annotated[str | None, typer.Option(help="Run length, e.g. 10s.")] = None,
         runs: Annotated[int, typer.Option(help="Number of runs.")] = 100,
         spread: Annotated[str, typer.Option(
@@ -66,13 +67,20 @@ def register(app: typer.Typer, console) -> None:
         """Run many closed loops at once (compiled, every core): every status counted, the
         error spread, per-run results on request."""
         from maglab.experiments.montecarlo import RESULT_SUFFIXES, monte_carlo, parse_spread
-        from maglab.experiments.runner import Scenario, build_loop, build_plant, check_limits
+        from maglab.experiments.runner import (
+            Scenario,
+            build_loop,
+            build_plant,
+            check_limits,
+            with_family_defaults,
+        )
         from maglab.outputs import check_output_path
         from maglab.sim.verdict import parse_limits
 
         verdict_limits = parse_limits(limits)
         inputs = [p for p in (plant_file, controller, estimator,
-                              reference[5:] if reference.startswith("file:") else None) if p]
+                              reference[5:] if reference and reference.startswith("file:")
+                              else None) if p]
         out_results = (check_output_path(results, suffixes=RESULT_SUFFIXES, inputs=inputs,
                                          force=force, what="results file")
                        if results else None)
@@ -81,10 +89,13 @@ def register(app: typer.Typer, console) -> None:
         plant = plant or "inteco-rig"
         sc = Scenario(plant=plant, plant_file=plant_file, model=model, coils=coils,
                       controller=controller,
-                      estimator=estimator, reference=reference,
+                      estimator=estimator, reference=reference or "stairs",
                       duration=parse_quantity(duration, "time", name="--duration")
                       if duration else None,
                       noise=True if noise is None else on_off(noise, name="--noise"), seed=seed)
+        if reference is None:
+            sc = with_family_defaults(sc, estimator=False)
+            reference = sc.reference
         nominal = build_plant(sc)  # the bounds before the batch (maglab.limits)
         check_limits(nominal, build_loop(nominal, sc), sc, runs=runs, substeps=substeps,
                      kept_per_sample=None if out_traces is not None else 0)

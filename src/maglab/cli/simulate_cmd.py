@@ -89,7 +89,7 @@ def register(app: typer.Typer, console) -> None:
         out: Annotated[str | None, typer.Option(help="Directory for files.")] = None,
     ) -> None:
         """Simulate one closed loop (sensors, estimator, controller, actuator, plant)."""
-        from maglab.experiments.runner import Scenario, engine_option, run
+        from maglab.experiments.runner import Scenario, engine_option, run, with_family_defaults
         from maglab.experiments.scenario_file import OUTPUT_FILES, load_scenario_file
         from maglab.sim.verdict import parse_limits
 
@@ -109,6 +109,9 @@ def register(app: typer.Typer, console) -> None:
         )
         if plant is not None and plant_file is None:  # --plant overrides the file's plant
             sc = dataclasses.replace(sc, plant_file=None)
+        if spec is None and (reference is None or estimator is None):
+            sc = with_family_defaults(sc, reference=reference is None,
+                                      estimator=estimator is None)
         directory = out if out is not None else (spec.directory if spec else None)
         kinds = spec.files if spec else OUTPUT_FILES[:4]
         # every file checked before the run

@@ -58,6 +58,8 @@ from maglab.linear import equilibrium, linearize
 from maglab.plants.platen import PlatenParams
 
 __all__ = [
+    "default_reference",
+    "default_estimator",
     "CONTROLLER_NAMES",
     "CONTROLLER_OPTIONS",
     "ESTIMATOR_NAMES",
@@ -111,6 +113,8 @@ class Recipe:
     seed 001's Table 7 rather than the plant's input bounds; ``output_estimator``: the
     estimator the rig paired with its output-feedback designs (PID, compensator, RST): the
     Inteco runs used the Kalman filter under every controller, the AGH rig read the sensors.
+    ``reference``: the family's standard test reference (a name of
+    :func:`maglab.sim.reference_by_name`); ``None``: a constant set point at ``position``.
     """
 
     family: str
@@ -135,6 +139,7 @@ class Recipe:
     gain_schedule: bool = False
     mpc_table7: bool = False
     output_estimator: str = "none"
+    reference: str | None = None
 
 
 _INTECO = Recipe(
@@ -144,6 +149,7 @@ _INTECO = Recipe(
     kf_Rn=(7.254756e-10, 4.207942e-05), rst_poles=(0.97, 0.97, 0.97, 0.97),
     rst_observer=(0.9, 0.9), compensator_observer=(-500.0, -400.0, -400.0), mpc_horizon=100,
     mpc_control_horizon=10, gain_schedule=True, mpc_table7=True, output_estimator="kf",
+    reference="stairs",  # the rig's multisteps_stairs logs
 )
 _AGH = Recipe(
     family="agh", position=0.015, Ts=2e-3, Q=(2e6, 1.0, 1.0), R=80.0, integral_weight=1e12,
@@ -152,6 +158,7 @@ _AGH = Recipe(
     kf_G=((0, 0), (1, 0), (0, 1)), kf_Qn=(10.0, 10.0), kf_Rn=(1e-10, 1e-3),
     rst_poles=(0.9, 0.9, 0.9, 0.9), rst_observer=(0.8, 0.8),
     compensator_observer=(0.5, 0.55, 0.6), mpc_horizon=50, mpc_control_horizon=10,
+    reference="stairs",
 )
 _MANNA = Recipe(
     family="manna", position=0.5, Ts=1e-3, Q=(0.1, 100.0, 1.0), R=0.1, integral_weight=100.0,
@@ -168,6 +175,7 @@ _MAGNETOSHIELD = Recipe(
     kf_G=((0, 0), (1, 0), (0, 1)), kf_Qn=(1.0, 1e-4), kf_Rn=(1e-10, 1e-8),
     rst_poles=(0.85, 0.85, 0.85, 0.85), rst_observer=(0.5, 0.5),
     compensator_observer=(0.3, 0.35, 0.4), mpc_horizon=40, mpc_control_horizon=10,
+    reference="shield-stairs",  # AutomationShield's MagnetoShield_PID.ino
 )
 
 
@@ -240,6 +248,20 @@ def recipe_for(plant) -> Recipe:
             f"{plant.name}: no standard designs for the {family!r} family (known: "
             f"{', '.join(RECIPES)}); design one with maglab.control and pass it to simulate()"
         ) from None
+
+
+def default_reference(plant) -> str:
+    """The reference a run of ``plant`` takes when none is named: its family's standard test
+    (``Recipe.reference``), else a constant set point at the family's design position."""
+    rec = recipe_for(plant)
+    return rec.reference if rec.reference is not None else f"{rec.position * 1e3:g}mm"
+
+
+def default_estimator(plant, preferred: str = "kf") -> str:
+    """``preferred`` when ``plant``'s family has it as a standard estimator, else the
+    family's first (the platen's model has only ``"none"``)."""
+    rec = recipe_for(plant)
+    return preferred if preferred in rec.estimators else rec.estimators[0]
 
 
 def design_poles(design) -> np.ndarray:

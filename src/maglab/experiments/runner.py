@@ -21,7 +21,7 @@ from maglab.sim import ClosedLoop, Trajectory, default_sensors, reference_by_nam
 from maglab.sim.verdict import DEFAULT_LIMITS, VerdictLimits
 
 __all__ = ["ENGINES", "Scenario", "RunResult", "load_scenario", "build_plant", "build_loop",
-           "check_limits", "engine_option", "run"]
+           "check_limits", "engine_option", "run", "with_family_defaults"]
 
 
 @dataclass(frozen=True)
@@ -114,6 +114,22 @@ def load_scenario(path) -> Scenario:
     from maglab.experiments.scenario_file import load_scenario_file
 
     return load_scenario_file(path).scenario
+
+
+def with_family_defaults(scenario: Scenario, *, reference: bool = True,
+                         estimator: bool = True) -> Scenario:
+    """``scenario`` with the reference (and the estimator) its plant's family runs when none is
+    named (:func:`maglab.experiments.designs.default_reference`, ``default_estimator``): the
+    Inteco rig's stairs, the MagnetoShield's staircase, a set point for the others."""
+    from maglab.experiments.designs import default_estimator, default_reference
+
+    plant = build_plant(scenario)
+    changes = {}
+    if reference:
+        changes["reference"] = default_reference(plant)
+    if estimator:
+        changes["estimator"] = default_estimator(plant, scenario.estimator)
+    return scenario.with_options(**changes)
 
 
 def build_plant(scenario: Scenario):
