@@ -23,6 +23,11 @@ from maglab.units import parse_quantity
 
 __all__ = ["register"]
 
+#: ``--engine`` of ``rig run`` and ``rig demo`` (:func:`maglab.export.rig_engine.rig_engine`).
+EngineOption = Annotated[str, typer.Option(
+    "--engine", help="runtime (maglab's own step: numba over linear forms, Python otherwise) "
+                     "or c (the design exported to C, compiled, loaded with cffi).")]
+
 
 def _duration(text: str | None, name: str) -> float | None:
     if text is None:
@@ -168,6 +173,7 @@ def register(app: typer.Typer, console) -> None:
         watchdog: Annotated[int, typer.Option(
             help="Host watchdog and requested rig watchdog [periods].")] = 20,
         as_json: Annotated[bool, typer.Option("--json", help="JSON on stdout.")] = False,
+        engine: EngineOption = "runtime",
         ui: Annotated[bool, typer.Option(
             "--ui", help="Serve the live scope and tuning page (its own process); its URL "
                          "is the first line printed.")] = False,
@@ -178,7 +184,10 @@ def register(app: typer.Typer, console) -> None:
         ] = "127.0.0.1",
     ) -> None:
         """Run a design on a rig in real time (absolute deadlines, safety, recording)."""
+        from maglab.export.rig_engine import rig_engine
         from maglab.rig.runner import run_on_rig
+
+        step_engine = rig_engine(engine)
 
         preset = plant or (rig_url[len("virtual:"):] if rig_url.startswith("virtual:")
                            else "inteco-rig")
@@ -208,7 +217,7 @@ def register(app: typer.Typer, console) -> None:
                              duration=_duration(duration, "--duration"),
                              liftoff=liftoff, out=out, control=control,
                              position=length(at, name="--at") if at else None,
-                             on_ready=ready, watchdog=watchdog)
+                             on_ready=ready, watchdog=watchdog, engine=step_engine)
         finally:
             if page["process"] is not None:
                 page["process"].terminate()

@@ -103,6 +103,25 @@ class HostController:
         self._step(self._state, self._py, reference, self._pu)
         return self.u
 
+    def step_from(self, y, index, reference: float) -> np.ndarray:
+        """:meth:`step` on the entries ``index`` (int array, length ``N_MEASUREMENTS``) of a
+        larger measurement vector ``y`` (the rig loop's hot path: no checks, no allocation)."""
+        np.take(y, index, out=self.y)
+        self._step(self._state, self._py, reference, self._pu)
+        return self.u
+
+    @property
+    def state(self):
+        """The ``NAME_t`` state (a cffi pointer: ``state.started = 1`` sets a member)."""
+        return self._state
+
+    def field(self, name: str) -> np.ndarray | None:
+        """A writable numpy view of the array member ``name`` of the state (e.g. ``xe``, the
+        estimate; ``xc``, the controller's states), ``None`` when the export has none."""
+        if f" {name}[" not in self.export.struct_decl:
+            return None
+        return np.frombuffer(self._ffi.buffer(getattr(self._state, name)), dtype=self.dtype)
+
     def run(self, Y, R) -> np.ndarray:
         """Inputs ``(N, m)`` for measurements ``Y (N, p)`` and references ``R (N,)`` from a
         fresh ``init()``."""

@@ -3,9 +3,12 @@
 
 The server is one thread with non-blocking sockets (:mod:`selectors`). It never blocks the
 loop: changes go to the loop through a mailbox (a ``deque``, appended here, popped by the
-loop between samples) and come back acknowledged; telemetry is read from the recorder's ring
-buffer at the server's pace, decimated per subscriber; a subscriber that reads too slowly
-skips ahead (``dropped``) and its backlog is capped.
+loop between samples) and come back acknowledged; a new controller (gains, a design, a
+redesign) is built and prepared by the run's engine (the C engine compiles it: seconds for an
+MPC) on a builder thread of its own, so that the server keeps answering (a ``stop`` or
+``estop`` meanwhile is not delayed) and the loop only swaps the ready step in; telemetry is
+read from the recorder's ring buffer at the server's pace, decimated per subscriber; a
+subscriber that reads too slowly skips ahead (``dropped``) and its backlog is capped.
 """
 
 from __future__ import annotations
@@ -86,6 +89,7 @@ class ControlServer(threading.Thread):
         self._halt = threading.Event()
         self.events: deque = deque()  # appended by the loop: broadcast to every client
         self.pending: list = []  # (client, request, Change) waiting for the loop
+        self.built: deque = deque()  # (client, request, Change | None, error) from builders
 
     # ------------------------------------------------------------------ loop
     def run(self) -> None:
@@ -98,6 +102,7 @@ class ControlServer(threading.Thread):
                     self._accept()
                 else:
                     self._read(key.fileobj)
+            self._take_built()
             self._answer_pending()
             self._broadcast_events()
             self._telemetry()
@@ -193,8 +198,10 @@ class ControlServer(threading.Thread):
             elif op == "unsubscribe":
                 c.decimation = 0
                 self._send(c, {**base, "ok": True})
-            elif op in ("set_reference", "set_gains", "load_controller", "redesign", "stop",
-                        "estop"):
+            elif op in ("set_gains", "load_controller", "redesign"):
+                threading.Thread(target=self._build, args=(c, base, op, req), daemon=True,
+                                 name="maglab-rig-build").start()
+            elif op in ("set_reference", "stop", "estop"):
                 change = self._change(op, req)
                 self.state.mailbox.append(change)
                 self.pending.append((c, base, change))
@@ -204,6 +211,28 @@ class ControlServer(threading.Thread):
                                      "subscribe, unsubscribe, stop, estop")
         except (MaglabError, ValueError, TypeError, KeyError, OSError) as exc:
             self._send(c, {**base, "ok": False, "error": " ".join(str(exc).split())})
+
+    def _build(self, c: _Client, base: dict, op: str, req: dict) -> None:
+        """A builder thread: the new controller, prepared by the run's engine."""
+        try:
+            change = self._change(op, req)
+            change.value = self.state.prepare(change.value)
+            self.built.append((c, base, change, None))
+        except (MaglabError, ValueError, TypeError, KeyError, OSError) as exc:
+            self.built.append((c, base, None, " ".join(str(exc).split())))
+        except Exception as exc:  # noqa: BLE001 - a builder's bug is the request's error
+            self.built.append((c, base, None, f"{type(exc).__name__}: {exc}"))
+
+    def _take_built(self) -> None:
+        while self.built:
+            c, base, change, error = self.built.popleft()
+            if error is not None:
+                self._send(c, {**base, "ok": False, "error": error})
+            elif self.state.finished:
+                self._send(c, {**base, "ok": False, "error": "the run has ended"})
+            else:
+                self.state.mailbox.append(change)
+                self.pending.append((c, base, change))
 
     def _change(self, op: str, req: dict) -> Change:
         st = self.state

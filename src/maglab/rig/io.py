@@ -326,9 +326,11 @@ class InProcessRig(RigIO):
         pass
 
 
-def open_rig(url: str, *, watchdog_periods: int = 0, seed: int = 1) -> RigIO:
+def open_rig(url: str, *, watchdog_periods: int = 0, seed: int = 1,
+             plant_options: dict | None = None) -> RigIO:
     """The backend of ``url`` (not yet opened): ``udp://HOST:PORT``,
-    ``serial:///dev/ttyX?baud=N`` or ``virtual:PRESET``."""
+    ``serial:///dev/ttyX?baud=N`` or ``virtual:PRESET`` (whose plant is the preset built with
+    ``plant_options``, the Inteco ``model``/``coils``; ignored by the other backends)."""
     from maglab.rig import transport as T
 
     if url.startswith("udp://"):
@@ -342,7 +344,12 @@ def open_rig(url: str, *, watchdog_periods: int = 0, seed: int = 1) -> RigIO:
         from maglab.rig.virtual import VirtualRig
 
         preset = url[len("virtual:"):] or "inteco-rig"
-        rig = VirtualRig(get_plant(preset), seed=seed,
+        try:
+            plant = get_plant(preset, **(plant_options or {}))
+        except TypeError:
+            raise ParameterError(f"preset {preset!r} takes no --model/--coils options (only "
+                                 "the inteco presets do)") from None
+        rig = VirtualRig(plant, seed=seed,
                          watchdog_periods=watchdog_periods or 20)
         return InProcessRig(rig, url=url)
     raise ParameterError(f"--rig: unknown rig URL {url!r}; allowed: udp://HOST:PORT, "

@@ -114,6 +114,11 @@ class LoopState:
     steps: int = 0
     envelope: tuple[float, float] = (-math.inf, math.inf)
 
+    def prepare(self, controller):
+        """``controller`` made ready for :meth:`~maglab.rig.stepper.Stepper.swap` by the run's
+        engine (called on a builder thread, never the loop's)."""
+        return self.stepper.prepare(controller)
+
     def build_controller(self, *, path=None, name=None, overrides=None):
         if self._build is None:
             raise ParameterError("this run cannot load or redesign controllers")
@@ -137,7 +142,8 @@ class LoopState:
     def hello(self) -> dict:
         return {"rig": self.info.as_dict(), "signals": [s.as_dict() for s in self.info.signals],
                 "period": self.period, "controller": self.design.get("controller"),
-                "estimator": self.design.get("estimator"), "tunable": list(self.tunable()),
+                "estimator": self.design.get("estimator"), "engine": self.design.get("engine"),
+                "tunable": list(self.tunable()),
                 "columns": self.telemetry_columns()}
 
     def telemetry_columns(self) -> list[str]:

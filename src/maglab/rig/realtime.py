@@ -10,6 +10,7 @@ which the OS refused; :func:`leave_realtime` undoes what it can.
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import ctypes.util
 import gc
@@ -18,7 +19,7 @@ import sys
 import time
 
 __all__ = ["sleep_until", "enter_realtime", "leave_realtime", "RealtimeState",
-           "helper_thread_priority"]
+           "helper_thread_priority", "ordinary_priority"]
 
 CLOCK_MONOTONIC = 1
 TIMER_ABSTIME = 1
@@ -148,3 +149,30 @@ def helper_thread_priority(priority: int = 10) -> bool:
         return True
     except (AttributeError, OSError):
         return False
+
+
+@contextlib.contextmanager
+def ordinary_priority():
+    """Run the block with the calling thread at the ordinary policy (SCHED_OTHER), then put
+    its policy back: a long job of a helper thread (a C compiler it starts inherits the
+    thread's policy) must not run real-time beside the loop."""
+    try:
+        before = (os.sched_getscheduler(0), os.sched_getparam(0))
+    except (AttributeError, OSError):
+        yield
+        return
+    lowered = False
+    if before[0] != os.SCHED_OTHER:
+        try:
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+            lowered = True
+        except OSError:
+            pass
+    try:
+        yield
+    finally:
+        if lowered:
+            try:
+                os.sched_setscheduler(0, before[0], before[1])
+            except OSError:
+                pass

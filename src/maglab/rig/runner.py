@@ -22,7 +22,7 @@ from maglab.errors import ParameterError, RigError
 from maglab.linear import equilibrium
 from maglab.rig.io import open_rig
 from maglab.rig.loop import run_loop
-from maglab.rig.stepper import make_step
+from maglab.rig.stepper import RUNTIME_ENGINE
 
 __all__ = ["run_on_rig", "build_designs", "log_stem", "VirtualRigProcess"]
 
@@ -55,21 +55,26 @@ def run_on_rig(rig_url: str, *, plant, controller: str, estimator: str, referenc
                control: str | None = None, position: float | None = None,
                open_timeout: float = 5.0, realtime: bool = True, on_ready=None,
                console_line=None, limits=None, watchdog: int = 20,
-               safety: dict | None = None):
+               safety: dict | None = None, engine=None, plant_options: dict | None = None):
     """One real-time run (see the module docstring); returns a :class:`~maglab.rig.loop.RigRun`.
 
     ``watchdog``: periods without a measurement before the host gives the rig up, also
     requested as the rig's own watchdog (no command for that many periods); ``safety``:
-    further :class:`~maglab.rig.safety.SafetyLimits` overrides (e.g. ``max_misses``)."""
+    further :class:`~maglab.rig.safety.SafetyLimits` overrides (e.g. ``max_misses``);
+    ``engine``: the step provider (:data:`~maglab.rig.stepper.RUNTIME_ENGINE` by default;
+    ``maglab.export.rig_engine.rig_engine("c")`` runs the exported C); ``plant_options``:
+    the Inteco ``model``/``coils`` options of a ``virtual:PRESET`` rig's plant."""
     from maglab.sim import reference_by_name
 
+    engine = RUNTIME_ENGINE if engine is None else engine
+    if not callable(getattr(engine, "make", None)):
+        raise ParameterError(f"run_on_rig: engine must be a step engine (maglab.rig.stepper."
+                             f"RUNTIME_ENGINE, maglab.export.rig_engine.rig_engine('c')), got "
+                             f"{engine!r}")
     ref = reference_by_name(reference)
     duration = float(getattr(ref, "duration", 10.0) if duration is None else duration)
     ctrl, est = build_designs(plant, controller=controller, estimator=estimator,
                               position=position)
-    op = equilibrium(plant, position=float(ref(0.0)))
-    stepper = make_step(plant, ctrl, est, x0=op.x, u_init=op.u)
-    stepper.warm_up(plant.h(op.x, op.u), float(ref(0.0)))
 
     def rebuild(*, path=None, name=None, overrides=None):
         target = path or name
@@ -84,19 +89,26 @@ def run_on_rig(rig_url: str, *, plant, controller: str, estimator: str, referenc
                                     position=position)
         return new_ctrl, target
 
-    rig = open_rig(rig_url, watchdog_periods=watchdog)
+    op = equilibrium(plant, position=float(ref(0.0)))
+    stepper = engine.make(plant, ctrl, est, x0=op.x, u_init=op.u)
     try:
-        rig.open(open_timeout)
-        design = {"controller": controller, "estimator": estimator, "reference": reference,
-                  "stepper": stepper.kind, "position": position}
-        return run_loop(rig, plant, stepper, ref, duration=duration, out_dir=out,
-                        control=control, liftoff=liftoff, design=design,
-                        build_controller=rebuild, limits=limits, realtime=realtime,
-                        safety={"host_watchdog": watchdog, **(safety or {})},
-                        stem=log_stem(controller, estimator), on_ready=on_ready,
-                        console_line=console_line)
+        stepper.warm_up(plant.h(op.x, op.u), float(ref(0.0)))
+        rig = open_rig(rig_url, watchdog_periods=watchdog, plant_options=plant_options)
+        try:
+            rig.open(open_timeout)
+            design = {"controller": controller, "estimator": estimator,
+                      "reference": reference, "engine": engine.name, "stepper": stepper.kind,
+                      "position": position}
+            return run_loop(rig, plant, stepper, ref, duration=duration, out_dir=out,
+                            control=control, liftoff=liftoff, design=design,
+                            build_controller=rebuild, limits=limits, realtime=realtime,
+                            safety={"host_watchdog": watchdog, **(safety or {})},
+                            stem=log_stem(controller, estimator), on_ready=on_ready,
+                            console_line=console_line)
+        finally:
+            rig.close()
     finally:
-        rig.close()
+        stepper.close()
 
 
 class VirtualRigProcess:

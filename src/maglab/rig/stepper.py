@@ -1,6 +1,15 @@
 """The per-sample compute of the rig loop behind one abstraction: ``make_step(plant,
 controller, estimator) -> Stepper``; ``stepper.step(y, r) -> u`` (the array ``stepper.u``).
 
+The loop talks to a step provider only through this interface (the "engine"; the runtime's
+:class:`Stepper` here, the exported C in :mod:`maglab.export.rig_engine`): ``plant``,
+``controller`` (the Python design, for its period and gains), ``u`` (m,) the last command,
+``x_hat`` (n,) the last estimate, ``kind`` and ``engine`` (names for the sidecar),
+``step(y, r)``, ``warm_up(y, r)``, ``reset()``, ``prepare(controller)`` (the slow part of a
+change, called off the loop's thread: its result is what ``swap`` takes), ``swap(prepared)``
+(bumpless, from the next sample on) and ``close()``. An engine is an object with a ``name``
+and ``make(plant, controller, estimator, x0=, u_init=)``; :data:`RUNTIME_ENGINE` is this one.
+
 When the controller and the estimator describe themselves with ``linear_form()``
 (:mod:`maglab.linear.forms`, the equations in its docstring) the sample runs in one numba
 function over the forms (no Python objects touched, no allocation); otherwise (MPC, EKF, UKF,
@@ -23,7 +32,8 @@ from maglab.errors import ParameterError
 from maglab.linear import equilibrium
 from maglab.sim import ClosedLoop
 
-__all__ = ["Stepper", "make_step"]
+__all__ = ["RUNTIME_ENGINE", "RuntimeEngine", "Stepper", "bumpless_states",
+           "check_rig_design", "initial_point", "make_step"]
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -90,8 +100,48 @@ def _form_step(first, y, r, has_est, Ae, Be, Le, ce, xh, xh_tmp, u_prev, est_idx
         u_prev[i] = u[i]
 
 
+def check_rig_design(controller, estimator) -> None:
+    """Refuse what no engine can run on a rig: a controller without ``needs``, or one that
+    reads the state without an estimator (a rig measures no state)."""
+    if getattr(controller, "needs", None) not in ("state", "output"):
+        raise ParameterError("make_step: the controller must have needs = state or output")
+    if controller.needs == "state" and estimator is None:
+        raise ParameterError("make_step: a state-feedback controller needs an estimator on a "
+                             "rig (no true state there)")
+
+
+def initial_point(plant, controller, x0=None, u_init=None) -> tuple[np.ndarray, np.ndarray]:
+    """``(x0, u_init)`` of a run's start: the given ones, else the equilibrium of the design
+    point (the controller's model's, else the plant's standard design position), as
+    ``maglab.sim.simulate`` starts."""
+    if x0 is None or u_init is None:
+        op = getattr(getattr(controller, "model", None), "op", None)
+        if op is None:
+            from maglab.experiments.designs import recipe_for
+
+            op = equilibrium(plant, position=recipe_for(plant).position)
+        x0 = op.x if x0 is None else x0
+        u_init = op.u if u_init is None else u_init
+    return np.array(x0, dtype=float), np.array(u_init, dtype=float)
+
+
+def bumpless_states(form, xc, w, target, *, first: bool) -> np.ndarray:
+    """The controller states ``xc`` (nc,) corrected so that ``form`` gives the command
+    ``target`` (m,) at the measurement-and-reference offsets ``w`` (nw,) = ``[meas; r] - w0``
+    (least squares over the integrated (``windup``) states, else over all of them); with
+    ``first`` the first-sample ``Fc w`` is applied first (module docstring)."""
+    trial = np.array(xc, dtype=float)
+    if first:
+        trial += form.Fc @ w
+    v = form.u0 + form.Cc @ trial + form.Dc @ w
+    cols = np.flatnonzero(form.windup) if form.windup.any() else np.arange(trial.size)
+    if cols.size:
+        trial[cols] += np.linalg.lstsq(form.Cc[:, cols], target - v, rcond=None)[0]
+    return trial
+
+
 class Stepper:
-    """Estimator + controller of one run, sample by sample.
+    """Estimator + controller of one run, sample by sample (the runtime engine).
 
     Attributes: ``u`` (m,) the last command; ``x_hat`` (n,) the last estimate (NaN without an
     estimator); ``compiled`` whether the forms run in numba; ``offset`` added to the
@@ -101,11 +151,7 @@ class Stepper:
     def __init__(self, plant, controller, estimator, *, x0=None, u_init=None) -> None:
         from maglab.sim.engine import _routing
 
-        if getattr(controller, "needs", None) not in ("state", "output"):
-            raise ParameterError("make_step: the controller must have needs = state or output")
-        if controller.needs == "state" and estimator is None:
-            raise ParameterError("make_step: a state-feedback controller needs an estimator on a "
-                                 "rig (no true state there)")
+        check_rig_design(controller, estimator)
         self.plant = plant
         est_idx, src, ctrl_idx = _routing(plant, ClosedLoop(controller=controller,
                                                             estimator=estimator))
@@ -168,17 +214,7 @@ class Stepper:
         """Initial state: the estimate at the equilibrium of the design point (or ``x0``), the
         previous input its equilibrium input (as ``maglab.sim.simulate`` starts)."""
         ctrl = self.controller
-        if self._x0 is None or self._u_init is None:
-            model = getattr(ctrl, "model", None)
-            op = getattr(model, "op", None)
-            if op is None:
-                from maglab.experiments.designs import recipe_for
-
-                op = equilibrium(self.plant, position=recipe_for(self.plant).position)
-            x0 = op.x if self._x0 is None else self._x0
-            u_init = op.u if self._u_init is None else self._u_init
-        else:
-            x0, u_init = self._x0, self._u_init
+        x0, u_init = initial_point(self.plant, ctrl, self._x0, self._u_init)
         self.u_prev[:] = u_init
         self.u[:] = u_init
         ctrl.reset()
@@ -242,6 +278,16 @@ class Stepper:
         return u
 
     # ----------------------------------------------------------------- changes
+    #: the engine's name (the sidecar's ``design.engine``)
+    engine = "runtime"
+
+    def prepare(self, controller):
+        """Nothing to build ahead: the runtime takes the controller object itself."""
+        return controller
+
+    def close(self) -> None:
+        """Nothing to release."""
+
     def swap(self, controller) -> None:
         """Use ``controller`` from the next sample on, bumplessly (module docstring)."""
         if controller.needs == "state" and not self.has_est:
@@ -282,18 +328,10 @@ class Stepper:
             meas = (self.x_hat if self.src == 1 else y)[self.ctrl_idx]
             self.u[:] = self.controller.step(meas, r)
         else:
-            target = self.u_prev.copy()  # the command being held
             meas = (self.x_hat if self.src == 1 else y)[self.ctrl_idx]
-            trial = self.xc.copy()
             w = np.concatenate([meas, [r]]) - f.w0
-            if self._bump_first:
-                trial += f.Fc @ w
-            v = f.u0 + f.Cc @ trial + f.Dc @ w
-            cols = np.flatnonzero(f.windup) if f.windup.any() else np.arange(trial.size)
-            if cols.size:
-                gap = target - v
-                trial[cols] += np.linalg.lstsq(f.Cc[:, cols], gap, rcond=None)[0]
-            self.xc[:] = trial
+            # the command being held, reached by the new law
+            self.xc[:] = bumpless_states(f, self.xc, w, self.u_prev, first=self._bump_first)
             self._form_output(f, self.xc, meas, r, False, advance=True)
         self.u_prev[:] = self.u
         self.first = False
@@ -303,3 +341,15 @@ class Stepper:
 def make_step(plant, controller, estimator, **kwargs) -> Stepper:
     """The per-sample compute of ``controller`` with ``estimator`` on ``plant``'s signals."""
     return Stepper(plant, controller, estimator, **kwargs)
+
+
+class RuntimeEngine:
+    """maglab's own step (numba over the linear forms, Python for the rest): the default."""
+
+    name = "runtime"
+
+    def make(self, plant, controller, estimator, *, x0=None, u_init=None) -> Stepper:
+        return Stepper(plant, controller, estimator, x0=x0, u_init=u_init)
+
+
+RUNTIME_ENGINE = RuntimeEngine()

@@ -1,0 +1,213 @@
+"""The rig loop's C engine (``maglab rig run --engine c``): the design exported to C
+(:func:`maglab.export.api.export_c`), compiled with the system C compiler and loaded with cffi
+(:mod:`maglab.export.host`), behind the loop's step interface (:mod:`maglab.rig.stepper`).
+
+One loop runs either engine: :func:`rig_engine` gives the runtime's (``"runtime"``) or this
+one (``"c"``); ``run_on_rig(..., engine=)`` asks it for the step. The C step is what a
+microcontroller would run (the same ``NAME_step``); the loop around it (I/O, deadlines,
+safety, recording, the control endpoint) is the same.
+
+Starting state: ``NAME_init`` and then the estimate and the previous input set to the run's
+start (``x0``, ``u_init``), as the runtime's :meth:`~maglab.rig.stepper.Stepper.reset`.
+
+Online changes (gains, another design, a redesign): the new design is exported and compiled
+into a library of its own (a new prefix, so an MPC's static OSQP workspace is its own) by
+:meth:`CStepper.prepare`, off the loop's thread and at the ordinary scheduling policy; the
+loop then only swaps the loaded step in. The swap is bumpless as the runtime's: the estimate
+and the previous input carry over; for a controller with a linear form the new states are
+corrected by :func:`~maglab.rig.stepper.bumpless_states` (written into the new ``xc``) so that
+its first command is the held one; an MPC or a gain-scheduled PID starts from its ``init``,
+as the runtime resets them. A design the export cannot write (EKF/UKF, a design without a
+period) is refused with the export's one-line reason, at the start or at the change.
+"""
+
+from __future__ import annotations
+
+import itertools
+import shutil
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from maglab.errors import DesignError, ParameterError
+from maglab.export.api import export_c, measurement_routing
+from maglab.export.host import HostController, compile_shared
+from maglab.rig.realtime import ordinary_priority
+from maglab.rig.stepper import (
+    RUNTIME_ENGINE,
+    bumpless_states,
+    check_rig_design,
+    initial_point,
+)
+
+__all__ = ["C_ENGINE", "CEngine", "CStepper", "ENGINE_NAMES", "rig_engine"]
+
+#: The engines of ``maglab rig run --engine``.
+ENGINE_NAMES = ("runtime", "c")
+
+
+class _Module:
+    """One compiled export of ``controller`` (+ the run's estimator), loaded."""
+
+    def __init__(self, plant, controller, estimator, *, prefix: str, work: Path) -> None:
+        ex = export_c(controller, estimator, prefix=prefix)
+        outputs = [s.name for s in plant.outputs]
+        missing = [n for n in ex.measurement_names if n not in outputs]
+        if missing:
+            raise DesignError(f"--engine c: the export reads {missing[0]!r}, which the rig does "
+                              f"not measure ({', '.join(outputs)})")
+        self.host = HostController(ex, compile_shared(ex, work))
+        self.controller = controller
+        self.kind = ex.kind
+        self.y_index = np.array([outputs.index(n) for n in ex.measurement_names],
+                                dtype=np.intp)
+        self.form = controller.linear_form() if ex.kind == "linear" else None
+        _, _, source, index = measurement_routing(controller, estimator)
+        self.from_estimate = source == "xe"
+        self.ctrl_index = np.array(index, dtype=np.intp)
+        self.xe = self.host.field("xe")
+        self.u_prev = self.host.field("u_prev")
+        self.xc = self.host.field("xc")
+        self.has_started = "started;" in ex.struct_decl
+
+
+class CStepper:
+    """The exported C of ``controller`` (and ``estimator``) as the loop's step (the
+    interface of :mod:`maglab.rig.stepper`). ``kind`` is ``c-linear``, ``c-mpc`` or
+    ``c-scheduled-pid``; ``work_dir`` holds the generated sources and libraries (a private
+    temporary folder by default, removed by :meth:`close`)."""
+
+    engine = "c"
+
+    def __init__(self, plant, controller, estimator, *, x0=None, u_init=None,
+                 work_dir=None) -> None:
+        check_rig_design(controller, estimator)
+        self.plant = plant
+        self.estimator = estimator
+        self._est_form = getattr(estimator, "linear_form", lambda: None)()
+        n, m = len(plant.states), len(plant.inputs)
+        self.u = np.zeros(m)
+        self._no_estimate = np.full(n, np.nan)
+        self._own_work = work_dir is None
+        self._work = Path(tempfile.mkdtemp(prefix="maglab-rig-c-") if work_dir is None
+                          else work_dir)
+        self._serial = itertools.count(1)
+        self._start = initial_point(plant, controller, x0, u_init)
+        self._pending = None
+        states = tuple(s.name for s in plant.states)
+        if estimator is not None and tuple(estimator.state_names) != states:
+            raise ParameterError(f"--engine c: the estimator's states "
+                                 f"({', '.join(estimator.state_names)}) are not the plant's "
+                                 f"({', '.join(states)})")
+        try:
+            self._use(self.prepare(controller))
+        except BaseException:
+            self.close()
+            raise
+        self.reset()
+
+    # ------------------------------------------------------------ the module
+    def prepare(self, controller) -> _Module:
+        """Export, compile and load ``controller`` with the run's estimator (seconds for an
+        MPC: OSQP's code generation): the slow part of a change, done off the loop."""
+        check_rig_design(controller, self.estimator)
+        prefix = f"maglab_rig{next(self._serial)}"
+        with ordinary_priority():
+            return _Module(self.plant, controller, self.estimator, prefix=prefix,
+                           work=self._work / prefix)
+
+    def _use(self, mod: _Module) -> None:
+        self._mod = mod
+        self.controller = mod.controller
+        self.kind = f"c-{mod.kind}"
+        self.x_hat = mod.xe if mod.xe is not None else self._no_estimate
+        self._host = mod.host
+        self._index = mod.y_index
+
+    def reset(self) -> None:
+        """``NAME_init``, then the estimate at ``x0`` and the previous input ``u_init``."""
+        x0, u_init = self._start
+        mod = self._mod
+        mod.host.init()
+        if mod.xe is not None:
+            mod.xe[:] = x0
+        if mod.u_prev is not None:
+            mod.u_prev[:] = u_init
+        self.u[:] = u_init
+
+    def warm_up(self, y, r: float, *, repeats: int = 3) -> None:
+        """Touch the loaded step before the run (page faults, caches), then :meth:`reset`."""
+        y = np.ascontiguousarray(y, dtype=float)
+        for _ in range(repeats):
+            self.step(y, r)
+        self.reset()
+
+    # ------------------------------------------------------------------ step
+    def step(self, y: np.ndarray, r: float) -> np.ndarray:
+        """The command ``u`` (m,) for the rig's measurement ``y`` (p,) and reference ``r``."""
+        if self._pending is not None:
+            self._switch(y, r)
+        self.u[:] = self._host.step_from(y, self._index, r)
+        return self.u
+
+    # --------------------------------------------------------------- changes
+    def swap(self, prepared) -> None:
+        """Use ``prepared`` (from :meth:`prepare`; a controller is prepared here, on the
+        caller's thread) from the next sample on, bumplessly (module docstring)."""
+        if not isinstance(prepared, _Module):
+            prepared = self.prepare(prepared)
+        self._pending = prepared
+
+    def _switch(self, y, r) -> None:
+        new, old = self._pending, self._mod
+        self._pending = None
+        new.host.init()
+        for name in ("xe", "u_prev"):
+            a, b = getattr(old, name), getattr(new, name)
+            if a is not None and b is not None:
+                b[:] = a
+        f = new.form
+        if f is not None and new.xc is not None:
+            same = old.form is not None and old.form.xc0.shape == f.xc0.shape and \
+                old.form.Ac.shape == f.Ac.shape
+            if same:  # new gains, same structure: keep the states
+                new.xc[:] = old.xc
+            y_sel = np.asarray(y, dtype=float)[new.y_index]
+            if new.from_estimate:  # this sample's estimate, as NAME_step will compute it
+                e = self._est_form
+                src = e.Ae @ new.xe + e.Be @ new.u_prev + e.Le @ y_sel + e.ce
+            else:
+                src = y_sel
+            w = np.concatenate([src[new.ctrl_index], [r]]) - f.w0
+            new.xc[:] = bumpless_states(f, new.xc, w, self.u, first=not same)
+            if new.has_started:
+                new.host.state.started = 1  # Fc w is in the corrected states
+        self._use(new)
+
+    def close(self) -> None:
+        """Remove the generated sources and libraries (the loaded ones stay mapped)."""
+        if self._own_work:
+            shutil.rmtree(self._work, ignore_errors=True)
+
+
+class CEngine:
+    """The engine ``"c"``: :class:`CStepper`."""
+
+    name = "c"
+
+    def make(self, plant, controller, estimator, *, x0=None, u_init=None) -> CStepper:
+        return CStepper(plant, controller, estimator, x0=x0, u_init=u_init)
+
+
+C_ENGINE = CEngine()
+
+
+def rig_engine(name: str):
+    """The step engine of ``maglab rig run --engine NAME``: ``runtime`` (maglab's own step:
+    numba over the linear forms, Python for MPC/EKF/UKF/scheduled PID) or ``c`` (the design
+    exported to C and compiled)."""
+    engines = {"runtime": RUNTIME_ENGINE, "c": C_ENGINE}
+    if name not in engines:
+        raise ParameterError(f"--engine must be one of {', '.join(ENGINE_NAMES)}, got {name!r}")
+    return engines[name]
