@@ -101,6 +101,7 @@ INPUTS = {
     "export c": ["--estimator {X}"],
     "rig run": ["--controller {X}", "--reference file:{X}", "--plant-file {X}"],
     "rig virtual": ["--plant-file {X}"],
+    "rig demo": ["--plant-file {X}"],
 }
 #: Commands whose inputs are their positional arguments (replaced whole).
 POSITIONAL_INPUTS = {

@@ -14,7 +14,7 @@ from maglab.cli.main import app
 
 #: Every command that takes a plant (a preset argument, --plant/--plants or --plant-file).
 PLANT_COMMANDS = ("analyze", "design", "simulate", "batch", "compare", "replay", "zones",
-                  "identify greybox", "identify validate")
+                  "identify greybox", "identify validate", "rig run", "rig virtual", "rig demo")
 
 
 def _commands():
@@ -38,10 +38,8 @@ def _takes_a_plant(cmd) -> bool:
     return bool(flags & {"--plant", "--plants", "--plant-file"} or positional & {"preset"})
 
 
-#: Commands that take a plant but not yet every shared option: the virtual rig is addressed by
-#: its preset name across processes (``virtual:PRESET``, ``maglab rig virtual PRESET``), and the
-#: Inteco ``--model``/``--coils`` options are not carried to it yet (stated in the stop note).
-NOT_YET_SHARED = ("rig run", "rig virtual", "rig demo", "ui")
+#: Commands that take a plant but not yet every shared option (the live page's runs).
+NOT_YET_SHARED = ("ui",)
 
 
 def test_the_list_of_plant_commands_is_complete():
@@ -127,3 +125,23 @@ def test_bad_engine_is_one_line(capsys):
     code = main(["simulate", "--engine", "warp"])
     _, err = capsys.readouterr()
     assert code == 2 and "--engine must be one of auto, python, compiled" in err
+
+
+def test_rig_commands_carry_model_and_coils_to_the_plant_and_the_virtual_rig(capsys):
+    """`rig run|demo|virtual --model/--coils` mean what they mean for `simulate`: the plant of
+    the designs and, for a virtual rig, the plant it integrates."""
+    from maglab.rig.io import open_rig
+
+    rig = open_rig("virtual:inteco-rig", plant_options={"coils": "double"})
+    info = rig.open(1.0)
+    assert [s.name for s in info.commands] == ["U1", "U2"]  # the lower coil is driven too
+    rig.close()
+    # the designs see the same plant: lqi's standard weights do not fit the 4 states
+    code = main(["rig", "run", "--rig", "virtual:inteco-rig", "--coils", "double",
+                 "--duration", "0.1s"])
+    _, err = capsys.readouterr()
+    assert code == 2 and "(z, v, I1, I2)" in err and err.count("\n") == 1
+    for cmd in (["rig", "demo", "agh"], ["rig", "virtual", "agh", "--pty"]):
+        code = main([*cmd, "--model", "full"])
+        _, err = capsys.readouterr()
+        assert code == 2 and "--model/--coils" in err and err.count("\n") == 1, cmd

@@ -16,7 +16,16 @@ from typing import Annotated
 
 import typer
 
-from maglab.cli.common import dump_json, length, load_plant
+from maglab.cli.common import (
+    CoilsOption,
+    JsonOption,
+    ModelOption,
+    PlantFileOption,
+    dump_json,
+    length,
+    load_plant,
+    plant_options,
+)
 from maglab.cli.tables import TextTable, print_table
 from maglab.errors import ParameterError
 from maglab.units import parse_quantity
@@ -81,8 +90,10 @@ def register(app: typer.Typer, console) -> None:
     def virtual_command(
         preset: Annotated[str, typer.Argument(help="Plant preset of the virtual rig.")
                           ] = "inteco-rig",
-        plant_file: Annotated[str | None, typer.Option("--plant-file", help="Preset file.")
-                              ] = None,
+        plant_file: PlantFileOption = None,
+        model_option: ModelOption = None,
+        coils: CoilsOption = None,
+        as_json: JsonOption = False,
         listen: Annotated[str | None, typer.Option(
             help="udp://127.0.0.1:PORT (port 0: any free one).")] = None,
         pty: Annotated[bool, typer.Option("--pty", help="Serve on a pseudo-terminal.")] = False,
@@ -114,7 +125,8 @@ def register(app: typer.Typer, console) -> None:
         if (listen is None) == (not pty):
             raise ParameterError("rig virtual: give exactly one of --listen udp://HOST:PORT or "
                                  "--pty")
-        plant = load_plant(preset if plant_file is None else None, plant_file=plant_file)
+        plant = load_plant(preset if plant_file is None else None, plant_file=plant_file,
+                           model=model_option, coils=coils)
         faults = parse_faults(fault)
         hold = None if x0 is None else ("platform" if x0 == "platform" else
                                         length(x0, name="--x0"))
@@ -142,14 +154,20 @@ def register(app: typer.Typer, console) -> None:
         # cross-core wake-up), and a stall of that core stalls both, which the rig's clock
         # then skips (see maglab.rig.virtual.serve) instead of dropping the ball.
         rt = enter_realtime(priority=60, cpu=cpu) if realtime else None
+        # with --json stdout is one JSON object at the end; the address line goes to stderr
         print(f"virtual rig {model.name} listening on {address} (period {model.Ts * 1e3:g} ms, "
-              f"watchdog {model.watchdog_periods} periods)", flush=True)
+              f"watchdog {model.watchdog_periods} periods)", flush=True,
+              file=sys.stderr if as_json else sys.stdout)
         if rt is not None:
             print(rt.line(), file=sys.stderr, flush=True)
         stats = serve(model, transport, duration=_duration(duration, "--duration"),
                       should_stop=lambda: stop["flag"])
         transport.close()
-        print(f"virtual rig stopped: {json.dumps(stats)}", flush=True)
+        if as_json:
+            print(dump_json({"rig": model.name, "address": address, "period": model.Ts,
+                             "stats": stats}), flush=True)
+        else:
+            print(f"virtual rig stopped: {json.dumps(stats)}", flush=True)
 
     @rig.command("run")
     def run_command(
@@ -167,8 +185,9 @@ def register(app: typer.Typer, console) -> None:
         control: Annotated[str | None, typer.Option(
             help="Control endpoint, e.g. 127.0.0.1:7700 (JSON lines).")] = None,
         plant: Annotated[str | None, typer.Option(help="Plant model preset.")] = None,
-        plant_file: Annotated[str | None, typer.Option("--plant-file", help="Preset file.")
-                              ] = None,
+        plant_file: PlantFileOption = None,
+        model_option: ModelOption = None,
+        coils: CoilsOption = None,
         at: Annotated[str | None, typer.Option("--at", help="Design point, e.g. 10mm.")] = None,
         watchdog: Annotated[int, typer.Option(
             help="Host watchdog and requested rig watchdog [periods].")] = 20,
@@ -191,7 +210,8 @@ def register(app: typer.Typer, console) -> None:
 
         preset = plant or (rig_url[len("virtual:"):] if rig_url.startswith("virtual:")
                            else "inteco-rig")
-        model = load_plant(preset if plant_file is None else None, plant_file=plant_file)
+        model = load_plant(preset if plant_file is None else None, plant_file=plant_file,
+                           model=model_option, coils=coils)
 
         page = {"process": None}
         if ui:
@@ -217,7 +237,8 @@ def register(app: typer.Typer, console) -> None:
                              duration=_duration(duration, "--duration"),
                              liftoff=liftoff, out=out, control=control,
                              position=length(at, name="--at") if at else None,
-                             on_ready=ready, watchdog=watchdog, engine=step_engine)
+                             on_ready=ready, watchdog=watchdog, engine=step_engine,
+                             plant_options=plant_options(model=model_option, coils=coils))
         finally:
             if page["process"] is not None:
                 page["process"].terminate()
@@ -265,7 +286,8 @@ def register(app: typer.Typer, console) -> None:
             msg = {"op": "load_controller", key: target}
         else:
             msg = {"op": "stop"}
-        answer = request(address, msg)
+        # a new design is built (and with --engine c compiled) before the loop takes it
+        answer = request(address, msg, timeout=5.0 if msg["op"] == "stop" else 120.0)
         if as_json:
             print(dump_json(answer))
         elif answer.get("ok"):
@@ -298,18 +320,32 @@ def register(app: typer.Typer, console) -> None:
         reference: Annotated[str, typer.Option(help="Reference.")] = "stairs",
         duration: Annotated[str, typer.Option(help="Run length.")] = "8s",
         out: Annotated[str | None, typer.Option(help="Run directory.")] = None,
+        engine: EngineOption = "runtime",
+        plant_file: PlantFileOption = None,
+        model_option: ModelOption = None,
+        coils: CoilsOption = None,
+        as_json: JsonOption = False,
     ) -> None:
         """Start a virtual rig process, run a design on it with live numbers, stop both."""
         import tempfile
 
+        from maglab.export.rig_engine import rig_engine
         from maglab.rig.runner import VirtualRigProcess, run_on_rig
 
-        model = load_plant(preset)
+        step_engine = rig_engine(engine)
+        model = load_plant(preset if plant_file is None else None, plant_file=plant_file,
+                           model=model_option, coils=coils)
+        # the virtual rig process integrates the same plant: the same options
+        rig_args = [*(["--plant-file", str(Path(plant_file).resolve())] if plant_file else []),
+                    *(["--model", model_option] if model_option else []),
+                    *(["--coils", coils] if coils else [])]
         outdir = out or tempfile.mkdtemp(prefix="maglab-rig-demo-")
-        console.print(f"starting the virtual rig ({preset}) ...")
-        with VirtualRigProcess(preset) as vr:
-            console.print(f"virtual rig on {vr.url}; running {controller} + {estimator} on "
-                          f"{reference} for {duration}")
+        say = (lambda text: print(text, file=sys.stderr, flush=True)) if as_json else \
+            console.print
+        say(f"starting the virtual rig ({model.name}) ...")
+        with VirtualRigProcess(preset, args=rig_args) as vr:
+            say(f"virtual rig on {vr.url}; running {controller} + {estimator} on {reference} "
+                f"for {duration} ({step_engine.name} engine)")
 
             def live(state, row):
                 c = state.col
@@ -320,8 +356,11 @@ def register(app: typer.Typer, console) -> None:
 
             run = run_on_rig(vr.url, plant=model, controller=controller, estimator=estimator,
                              reference=reference, duration=_duration(duration, "--duration"),
-                             out=outdir, console_line=live)
+                             out=outdir, console_line=live, engine=step_engine)
         print(file=sys.stderr)
+        if as_json:
+            print(dump_json(_payload(run)))
+            raise typer.Exit(run.exit_code)
         _print_run(console, run)
         if run.files:
             console.print(f"replay it: maglab replay {run.files[0]}")

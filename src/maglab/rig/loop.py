@@ -57,6 +57,8 @@ class RigRun:
     rig: dict = field(default_factory=dict)
     counters: dict = field(default_factory=dict)
     directory: str | None = None
+    #: the step engine that ran (``runtime`` or ``c``: :mod:`maglab.rig.stepper`)
+    engine: str = "runtime"
 
     @property
     def exit_code(self) -> int:
@@ -66,7 +68,7 @@ class RigRun:
         return {"status": self.status, "trip": self.trip, "timing": self.timing,
                 "metrics": self.metrics, "files": self.files, "tuning": self.tuning,
                 "stop": self.stop, "realtime": self.realtime, "rig": self.rig,
-                "counters": self.counters}
+                "counters": self.counters, "engine": self.engine}
 
 
 def _stats(values_s: np.ndarray) -> dict:
@@ -199,6 +201,7 @@ def run_loop(rig, plant, stepper, reference, *, duration: float, out_dir=None,
     info = rig.info
     Ts = float(info.period)
     design = dict(design or {})
+    design.setdefault("engine", getattr(stepper, "engine", "runtime"))
     ctrl_Ts = getattr(stepper.controller, "Ts", None)
     if ctrl_Ts is not None and abs(ctrl_Ts - Ts) > 1e-9:
         raise ParameterError(f"rig run: the controller runs at Ts = {ctrl_Ts * 1e3:g} ms, the "
@@ -437,7 +440,8 @@ def run_loop(rig, plant, stepper, reference, *, duration: float, out_dir=None,
     run = RigRun(status=status, trip=trip, timing=timing, metrics=metrics, files=[],
                  tuning=tuning, stop=stop_info, realtime=rt.as_dict() if rt else {},
                  rig=info.as_dict(),
-                 counters=counters, directory=str(out_dir) if out_dir is not None else None)
+                 counters=counters, directory=str(out_dir) if out_dir is not None else None,
+                 engine=getattr(stepper, "engine", "runtime"))
     if rt is not None:
         run.realtime["line"] = rt.line()
     if recorder is not None:
