@@ -354,3 +354,41 @@ def test_liftoff_from_the_platform(plant, rig_process, tmp_path):
     assert abs(z[0] - 0.018) < 2e-4  # resting on the platform
     assert d["r"][ok][0] == pytest.approx(z[0], abs=1e-9)  # the ramp starts there
     assert abs(np.mean(z[k > 2000]) - 0.010) < 3e-4  # lifted to the set point
+
+
+def test_c_engine_runs_the_loop_and_swaps_recompiled_gains(shared_rig, tmp_path):
+    """`maglab rig run --engine c`: the exported C levitates in the same loop (recording,
+    sidecar naming the engine, the control endpoint), and a gain change is exported,
+    compiled and swapped in bumplessly while the ball levitates."""
+    from maglab.rig.tune import ControlClient
+
+    vr = shared_rig
+    proc, address = _host(["--rig", vr.url, "--engine", "c", "--controller", "pid-antiwindup",
+                           "--reference", "10mm", "--duration", "60s", "--watchdog", "500"],
+                          tmp_path)
+    client = ControlClient(address)
+    try:
+        hello = client.call({"op": "hello"})
+        assert hello["ok"] and hello["engine"] == "c" and hello["tunable"] == ["kp", "ki", "kd"]
+        _wait_levitating(client, at=0.010)
+        time.sleep(0.3)  # 300 samples of the old gains: the noise below
+        gains = client.call({"op": "set_gains", "gains": {"kp": -160}}, timeout=60)
+        assert gains["ok"], gains
+        time.sleep(0.5)
+        assert client.call({"op": "stop"})["ok"]
+    finally:
+        client.close()
+        code, out, err = _finish(proc)
+    assert code == 130, (out, err)
+    side = json.loads((tmp_path / "run" / "pid_anti_windup-kf.json").read_text())
+    assert side["design"]["engine"] == "c" and side["design"]["stepper"] == "c-linear"
+    assert side["engine"] == "c" and side["trip"] is None
+    [event] = side["tuning"]
+    assert event["kind"] == "controller" and event["gains"]["kp"] == -160
+    d = _rows(tmp_path / "run" / "pid_anti_windup-kf.npz")
+    k, u = d["k"].astype(int), d["u_U1"]
+    i = int(np.flatnonzero(k == event["k"])[0])
+    noise = np.std(np.diff(u[i - 300:i - 1]))
+    assert abs(u[i] - u[i - 1]) <= 3 * noise  # bumpless: the jump is within the noise
+    z = d["y_z"][(k > event["k"]) & (d["valid"] > 0)]
+    assert np.all(np.abs(z - 0.010) < 1e-3)  # still levitating on the new gains
