@@ -2,6 +2,7 @@
 CPU hog on the other core (issue 15, "Speed").
 
     PYTHONPATH=src .venv/bin/python benchmarks/bench_rig.py [--duration 60] [--designs lqi,mpc]
+        [--estimator kf] [--engines runtime,c] [--conditions quiet,hog] [--no-peers]
 
 For each design (LQI + KF, MPC + KF) and each condition (quiet; a busy-loop process pinned to
 the core the loop does not use) the script starts ``maglab rig virtual inteco-rig`` as a
@@ -16,7 +17,10 @@ Peers on the same work, same run: (b) the usual Python lab loop, ``time.sleep(Ts
 elapsed)`` (relative, GC on, no priority) with the same rig I/O and the same compiled step;
 (c) the limit: the I/O and timing alone (absolute deadlines, poll + command, no compute).
 Targets (issue 15): misses < 0.1 %, p99 wake-up < 100 us, compute < 20 us (LQI + KF) and
-< 200 us (MPC + KF). On a shared virtual machine the hypervisor's steal (whole-core stalls of
+< 200 us (MPC + KF). ``--engines runtime,c`` runs each design on maglab's runtime step (numba
+over the linear forms; Python around the QP solver for MPC) and on its exported C (``maglab rig
+run --engine c``; MPC through OSQP's generated solver) in the same run, and prints the
+compute ratio. On a shared virtual machine the hypervisor's steal (whole-core stalls of
 ~100 ms, measured with a bare SCHED_FIFO sleep loop, printed first) dominates the misses.
 """
 
@@ -67,11 +71,14 @@ def _other_cpu() -> int | None:
     return cpus[0] if len(cpus) > 1 else None
 
 
-def ours(plant, design: str, duration: float) -> dict:
+def ours(plant, design: str, duration: float, *, estimator: str = "kf",
+         engine: str = "runtime") -> dict:
+    from maglab.export.rig_engine import rig_engine
+
     with VirtualRigProcess("inteco-rig") as vr:
-        run = run_on_rig(vr.url, plant=plant, controller=design, estimator="kf",
+        run = run_on_rig(vr.url, plant=plant, controller=design, estimator=estimator,
                          reference="10mm", duration=duration, watchdog=500,
-                         safety={"max_misses": 10**9})
+                         safety={"max_misses": 10**9}, engine=rig_engine(engine))
     t = run.timing
     return {"status": run.status, "trip": run.trip and run.trip["reason"],
             "samples": t["samples"], "misses": t["misses"],
@@ -149,6 +156,14 @@ def peer_loop(plant, design: str, duration: float, *, naive: bool, compute: bool
             "compute_p50": float(np.percentile(comp[:n], 50) * 1e6)}
 
 
+def _line(r) -> str:
+    return (f"status {r['status']} ({r['trip']}), samples {r['samples']}, misses {r['misses']} "
+            f"({r['miss_pct']:.3f} %), wake-up us p50/p99/max {_f(r['wake'], 'p50')}/"
+            f"{_f(r['wake'], 'p99')}/{_f(r['wake'], 'max')}, compute us p50/p99 "
+            f"{_f(r['compute'], 'p50')}/{_f(r['compute'], 'p99')}, rtt us p50/p99 "
+            f"{_f(r['rtt'], 'p50')}/{_f(r['rtt'], 'p99')}; {r['rt']}")
+
+
 def _f(d, key):
     v = d.get(key)
     return "-" if v is None else f"{v:.1f}"
@@ -159,10 +174,14 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=60.0)
     ap.add_argument("--designs", default="lqi,mpc")
     ap.add_argument("--peer-duration", type=float, default=20.0)
+    ap.add_argument("--estimator", default="kf")
+    ap.add_argument("--engines", default="runtime", help="runtime, c or runtime,c")
+    ap.add_argument("--conditions", default="quiet,hog", help="quiet, hog or quiet,hog")
+    ap.add_argument("--no-peers", action="store_true", help="skip the peer loops")
     args = ap.parse_args()
     plant = get_plant("inteco-rig")
     print(f"stall probe (bare SCHED_FIFO loop, 5 s): {stall_probe()}")
-    for hog in (False, True):
+    for hog in [c == "hog" for c in args.conditions.split(",")]:
         hog_proc = None
         other = _other_cpu()
         if hog and other is not None:
@@ -170,14 +189,17 @@ def main() -> None:
         label = f"CPU hog on cpu {other}" if hog_proc else "quiet"
         try:
             for design in args.designs.split(","):
-                r = ours(plant, design, args.duration)
-                print(f"[{label}] maglab {design}+kf {args.duration:g} s: status {r['status']}"
-                      f" ({r['trip']}), samples {r['samples']}, misses {r['misses']} "
-                      f"({r['miss_pct']:.3f} %), wake-up us p50/p99/max {_f(r['wake'], 'p50')}/"
-                      f"{_f(r['wake'], 'p99')}/{_f(r['wake'], 'max')}, compute us p50/p99 "
-                      f"{_f(r['compute'], 'p50')}/{_f(r['compute'], 'p99')}, rtt us p50/p99 "
-                      f"{_f(r['rtt'], 'p50')}/{_f(r['rtt'], 'p99')}; {r['rt']}", flush=True)
-                if design == "lqi":
+                runs = {}
+                for engine in args.engines.split(","):
+                    r = runs[engine] = ours(plant, design, args.duration,
+                                            estimator=args.estimator, engine=engine)
+                    print(f"[{label}] maglab {design}+{args.estimator} --engine {engine} "
+                          f"{args.duration:g} s: {_line(r)}", flush=True)
+                if set(runs) >= {"runtime", "c"}:
+                    print(f"[{label}]   {design}+{args.estimator} compute p50 runtime/c "
+                          f"{runs['runtime']['compute']['p50'] / runs['c']['compute']['p50']:.2f}",
+                          flush=True)
+                if design == "lqi" and not args.no_peers:
                     for name, naive, compute in (("naive time.sleep loop", True, True),
                                                  ("limit: I/O + timing only", False, False)):
                         p = peer_loop(plant, design, args.peer_duration, naive=naive,
