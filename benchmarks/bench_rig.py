@@ -86,6 +86,28 @@ def ours(plant, design: str, duration: float, *, estimator: str = "kf",
             "compute": t["compute_us"], "rtt": t["rtt_us"], "rt": run.realtime.get("line")}
 
 
+def warm_step_us(plant, design: str, estimator: str, engine: str, n: int = 2000) -> float:
+    """Median of the same step in a tight loop (caches warm, no I/O): the compute's limit.
+    In the loop the virtual rig shares the core and runs between two samples."""
+    from maglab.export.rig_engine import rig_engine
+
+    ctrl, est = build_designs(plant, controller=design, estimator=estimator)
+    op = equilibrium(plant, position=0.010)
+    step = rig_engine(engine).make(plant, ctrl, est, x0=op.x, u_init=op.u)
+    rng = np.random.default_rng(0)
+    y0 = plant.h(op.x, op.u)
+    ys = y0 + np.outer(rng.standard_normal(n), [2.7e-5, 6e-3][:y0.size])
+    times = np.empty(n)
+    try:
+        for k in range(n):
+            t0 = time.perf_counter_ns()
+            step.step(ys[k], 0.010)
+            times[k] = time.perf_counter_ns() - t0
+    finally:
+        step.close()
+    return float(np.median(times[n // 10:]) * 1e-3)
+
+
 def peer_loop(plant, design: str, duration: float, *, naive: bool, compute: bool) -> dict:
     """(b) relative sleep, GC on, no priority / (c) absolute deadlines, no compute. For (b)
     a miss is a start more than two periods after the previous one, the wake-up lateness the
@@ -195,6 +217,9 @@ def main() -> None:
                                             estimator=args.estimator, engine=engine)
                     print(f"[{label}] maglab {design}+{args.estimator} --engine {engine} "
                           f"{args.duration:g} s: {_line(r)}", flush=True)
+                    warm = warm_step_us(plant, design, args.estimator, engine)
+                    print(f"[{label}]   limit: the same step in a tight loop (warm caches) "
+                          f"{warm:.1f} us p50", flush=True)
                 if set(runs) >= {"runtime", "c"}:
                     print(f"[{label}]   {design}+{args.estimator} compute p50 runtime/c "
                           f"{runs['runtime']['compute']['p50'] / runs['c']['compute']['p50']:.2f}",

@@ -99,6 +99,7 @@ def test_cli_c_engine_refusal_is_one_line(capsys):
                  "ekf", "--duration", "0.1s"])
     _, err = capsys.readouterr()
     assert code == 2 and "not an affine estimator" in err and err.count("\n") == 1
-    code = main(["rig", "run", "--rig", "virtual:inteco-rig", "--engine", "warp"])
-    _, err = capsys.readouterr()
-    assert code == 2 and "--engine must be one of runtime, c" in err
+    for cmd in (["rig", "run", "--rig", "virtual:inteco-rig"], ["rig", "demo"]):
+        code = main([*cmd, "--engine", "warp"])
+        _, err = capsys.readouterr()
+        assert code == 2 and "--engine must be one of runtime, c" in err, cmd
