@@ -103,3 +103,27 @@ def test_cli_c_engine_refusal_is_one_line(capsys):
         code = main([*cmd, "--engine", "warp"])
         _, err = capsys.readouterr()
         assert code == 2 and "--engine must be one of runtime, c" in err, cmd
+
+
+@pytest.mark.parametrize("engine", [RUNTIME_ENGINE, C_ENGINE], ids=lambda e: e.name)
+def test_every_engine_keeps_the_loops_step_interface(plant, engine):
+    """What the loop, the control endpoint and the sidecar use of a step, on each engine."""
+    c, e = build_designs(plant, controller="lqi", estimator="kf")
+    op = equilibrium(plant, position=0.010)
+    s = engine.make(plant, c, e, x0=op.x, u_init=op.u)
+    try:
+        assert s.engine == engine.name and isinstance(s.kind, str)
+        assert s.plant is plant and s.controller is c and s.controller.Ts == c.Ts
+        np.testing.assert_array_equal(s.u, op.u)  # held before the first sample
+        y = plant.h(op.x, op.u)
+        s.warm_up(y, 0.010)
+        np.testing.assert_array_equal(s.x_hat, op.x)  # warm_up ends in reset()
+        u = s.step(y, 0.010)
+        assert u.shape == (1,) and s.x_hat.shape == (3,) and np.all(np.isfinite(s.x_hat))
+        assert u[0] == pytest.approx(op.u[0], abs=1e-6)  # at the design point: its input
+        other, _ = build_designs(plant, controller="lqr-tracking", estimator="kf")
+        s.swap(s.prepare(other))
+        assert s.step(y, 0.010)[0] == pytest.approx(u[0], abs=1e-9)  # bumpless
+        assert s.controller is other
+    finally:
+        s.close()
