@@ -58,3 +58,24 @@ def test_design_at_a_point_the_sensor_cannot_see_is_warned(capsys):
     assert main(["design", "lqi", "inteco-rig", "--at", "12mm", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert not any("sensor's range" in w for w in out["warnings"])
+
+
+def test_analyze_and_batch_warn_of_a_point_the_sensor_cannot_see(capsys):
+    """The same warning from ``analyze --at`` and ``batch`` (stderr and --json)."""
+    import json
+
+    from maglab.cli.main import main
+
+    assert main(["analyze", "inteco-rig", "--at", "21mm", "--json"]) == 0
+    captured = capsys.readouterr()
+    assert any("position sensor's range [0, 20] mm" in w
+               for w in json.loads(captured.out)["warnings"])
+    assert "maglab: warning:" in captured.err
+    assert main(["analyze", "inteco-rig", "--at", "12mm", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["warnings"] == []
+    assert main(["batch", "--runs", "2", "--reference", "21mm", "--duration", "0.2s",
+                 "--json"]) == 0
+    captured = capsys.readouterr()
+    batch = json.loads(captured.out)
+    assert any("z = 21 mm is above" in w for w in batch["warnings"])
+    assert "maglab: warning:" in captured.err

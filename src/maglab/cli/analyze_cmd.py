@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 from typing import Annotated
 
@@ -34,6 +35,7 @@ from maglab.linear import (
     time_constants,
 )
 from maglab.plants import Levitator
+from maglab.sim.setpoints import setpoint_warnings
 
 __all__ = ["register", "run_analyze"]
 
@@ -119,6 +121,10 @@ def run_analyze(preset: str | None, *, at: str, Ts: str | None, method: str, as_
             "current_limits": list(region.current_limits),
         }
     result["files"] = files
+    # an operating point the position sensor cannot see (maglab.sim.setpoints)
+    result["warnings"] = setpoint_warnings(plant, [position])
+    if result["warnings"]:
+        print("maglab: warning: " + "; ".join(result["warnings"]), file=sys.stderr)
     if as_json:
         print(dump_json(result))
         return

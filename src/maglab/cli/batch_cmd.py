@@ -111,6 +111,8 @@ def register(app: typer.Typer, console) -> None:
             summary["files"].append(str(result.write_results(out_results)))
         if out_traces is not None:
             summary["files"].append(str(_write_traces(result.batch, out_traces)))
+        if summary["warnings"]:
+            print("maglab: warning: " + "; ".join(summary["warnings"]), file=sys.stderr)
         if as_json:
             print(dump_json(summary))
             return

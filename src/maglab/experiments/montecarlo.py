@@ -22,6 +22,7 @@ from maglab.outputs import atomic_output
 from maglab.sim import reference_by_name, simulate_batch
 from maglab.sim.engine import _compiled_ready, compiled_plan
 from maglab.sim.references import load_reference
+from maglab.sim.setpoints import setpoint_warnings
 from maglab.sim.verdict import DEFAULT_LIMITS, VerdictLimits
 
 __all__ = ["MonteCarloResult", "monte_carlo", "parse_spread", "write_results",
@@ -63,12 +64,13 @@ class MonteCarloResult:
     x0: np.ndarray
     spread: tuple[str, ...] = ()
     position_index: int = 0
+    warnings: tuple[str, ...] = ()
 
     def summary(self) -> dict:
         """Every status counted (``status_counts``, :data:`maglab.sim.verdict.STATUSES`
         order), the share of ``ok`` runs (levitated and tracked), RMS error statistics [m] of
-        the ``ok`` runs, simulated trajectory-seconds and the wall time of the compiled batch
-        [s]."""
+        the ``ok`` runs, simulated trajectory-seconds, the wall time of the compiled batch
+        [s] and the set-point warnings (:func:`maglab.sim.setpoints.setpoint_warnings`)."""
         b = self.batch
         ok = np.array([s == "ok" for s in b.status])
         rms = np.asarray(b.results["rms_error"])[ok]
@@ -79,7 +81,7 @@ class MonteCarloResult:
         return {"runs": b.size, "status_counts": counts, "ok_runs": int(ok.sum()),
                 "success_fraction": float(ok.sum()) / b.size,
                 "rms_error": stats, "trajectory_seconds": b.trajectory_seconds,
-                "wall_time": b.wall_time}
+                "wall_time": b.wall_time, "warnings": list(self.warnings)}
 
     def rows(self) -> dict[str, np.ndarray]:
         """The per-run results as columns: ``run``, ``status``, the drawn parameters, the
@@ -180,5 +182,7 @@ def monte_carlo(scenario: Scenario, *, runs: int, spread: dict[str, float],
     batch = simulate_batch(plant, loop, ref, duration=scenario.duration, x0=x0, params=params,
                            rng=rng, substeps=substeps, estimator_x0=est_x0, traces=traces,
                            limits=limits, progress=progress)
+    # set points the position sensor cannot see (maglab.sim.setpoints), as simulate says
+    seen = tuple(setpoint_warnings(plant, batch.reference, sensors=loop.sensors))
     return MonteCarloResult(batch=batch, params=tuple(params), x0=x0, spread=tuple(spread),
-                            position_index=ip)
+                            position_index=ip, warnings=seen)
