@@ -28,6 +28,13 @@ the solution in that QP's own layout ``w = [U, s]`` (condensed) or ``[X, U, s]``
     ``eps_abs = 1e-9``; warm start from the previous result.
 
 Each backend's settings are overridden by ``solver_settings`` (its own library's keywords).
+
+A QP whose Hessian changes from one solve to the next (the RTI step of the nonlinear MPC,
+:mod:`maglab.control.nonlinear.nmpc`) is set up once from :func:`dense_box_qp` (a dense
+Hessian pattern, the variables' bounds the only rows) and given its new Hessian by every
+backend's ``update_hessian(H)`` before the ``solve``: DAQP refactors it in its next update,
+OSQP takes the new values of its fixed upper-triangular pattern (and refactors its KKT
+system), ProxQP's dense backend takes the matrix.
 ``benchmarks/bench_mpc.py`` measures the three on the rig's condensed QPs against
 :func:`certified_solution`, the exact reference: an active set found by DAQP on the QP as built
 (slacks explicit, every row a general constraint), the KKT system of that active set solved
@@ -52,6 +59,7 @@ __all__ = [
     "DEFAULT_SOLVER",
     "DEFAULT_SOLVER_SETTINGS",
     "make_backend",
+    "dense_box_qp",
     "certified_solution",
     "DaqpBackend",
     "OsqpBackend",
@@ -91,6 +99,24 @@ def make_backend(solver: str, qp: MpcQp, settings: dict | None = None, *,
     merged.update(settings or {})
     cls = {"daqp": DaqpBackend, "osqp": OsqpBackend, "proxsuite": ProxsuiteBackend}[solver]
     return cls(qp, merged, warm_start=warm_start)
+
+
+def dense_box_qp(n: int) -> MpcQp:
+    """The condensed-form :class:`~maglab.control.mpc_qp.MpcQp` of a dense QP in ``n``
+    variables whose only constraints are their bounds, ``l <= w <= u``, and whose Hessian is
+    given at every solve (``update_hessian``): ``n`` moves of one input, no soft rows. Its
+    Hessian template ``n I + 1`` is positive definite with every entry structurally nonzero
+    (OSQP keeps the pattern of its setup); the vectors are templates (``q = 0``, ``-1 <= w <=
+    1``), every solve gives its own."""
+    if not (isinstance(n, int) and n >= 1):
+        raise ParameterError(f"dense_box_qp: n must be a positive integer, got {n!r}")
+    import scipy.sparse as sp
+
+    H = sp.csc_matrix(n * np.eye(n) + 1.0)
+    return MpcQp(formulation="condensed", H=H, q0=np.zeros(n), Gq=np.zeros((n, 0)),
+                 Acon=sp.identity(n, format="csc"), l0=-np.ones(n), u0=np.ones(n),
+                 G=np.zeros((n, 0)), n=0, m=1, N=n, Nc=n, ns=0,
+                 soft_index=np.zeros(0, dtype=np.int64), u_start=0, s_start=n)
 
 
 def _import(name: str):
@@ -156,6 +182,7 @@ class DaqpBackend:
             raise ParameterError(f"solver 'daqp' rejected a setting: {exc}") from None
         self._f = np.array(qp.q0[:nu], dtype=float)
         self._cold = True
+        self._new_H = False
 
     def reset(self) -> None:
         self.cold_start()
@@ -163,15 +190,26 @@ class DaqpBackend:
     def cold_start(self) -> None:
         self._cold = True
 
+    def update_hessian(self, H) -> None:
+        """The Hessian of the next solves, ``(nu, nu)`` symmetric positive definite (the
+        condensed QP without soft rows); DAQP refactors it in the next ``solve``'s update."""
+        self._H[...] = H
+        self._new_H = True
+
     def solve(self, q, l, u):
         nu, nsl = self._nu, self._nsl
         f = self._f if q is None else q[:nu]
-        bu = np.concatenate([u[:nu], u[nu + nsl:nu + 2 * nsl]])
-        bl = np.concatenate([l[:nu], l[nu:nu + nsl]])
-        if self._cold or not self.warm_start:
-            self._model.update(f=f, bupper=bu, blower=bl, sense=self._sense_cold)
+        if nsl:
+            bu = np.concatenate([u[:nu], u[nu + nsl:nu + 2 * nsl]])
+            bl = np.concatenate([l[:nu], l[nu:nu + nsl]])
         else:
-            self._model.update(f=f, bupper=bu, blower=bl)  # keeps the last working set
+            bu, bl = np.ascontiguousarray(u, dtype=float), np.ascontiguousarray(l, dtype=float)
+        new = {"H": self._H} if self._new_H else {}
+        self._new_H = False
+        if self._cold or not self.warm_start:
+            self._model.update(f=f, bupper=bu, blower=bl, sense=self._sense_cold, **new)
+        else:
+            self._model.update(f=f, bupper=bu, blower=bl, **new)  # keeps the last working set
         x, _, flag, info = self._model.solve()
         it, st = int(info["iterations"]), float(info["solve_time"])
         if flag not in (1, 2):  # 1 optimal, 2 optimal with soft constraints violated
@@ -328,6 +366,13 @@ class OsqpBackend:
         self._calls = _OsqpCalls(self._solver)
         self._solved = int(osqp.SolverStatus.OSQP_SOLVED)
         self._rho0 = float(self.settings.get("rho", 0.1))
+        # the upper-triangular pattern OSQP keeps of the Hessian (CSC order): update_hessian
+        import scipy.sparse as sp
+
+        Pu = sp.triu(qp.H, format="csc")
+        Pu.sort_indices()
+        self._P_rows = Pu.indices.astype(np.int64)
+        self._P_cols = np.repeat(np.arange(Pu.shape[1]), np.diff(Pu.indptr))
 
     def reset(self) -> None:
         """Back to the initial step size ``rho`` and a cold start (runs after a reset are
@@ -337,6 +382,12 @@ class OsqpBackend:
 
     def cold_start(self) -> None:
         self._solver.warm_start(x=np.zeros(self._n), y=np.zeros(self._m))
+
+    def update_hessian(self, H) -> None:
+        """New Hessian values ``H (nw, nw)`` (symmetric) on the pattern of the setup's: its
+        upper triangle there; an entry outside the pattern is not representable."""
+        self._calls.update_hessian(np.ascontiguousarray(
+            np.asarray(H, dtype=float)[self._P_rows, self._P_cols]))
 
     def solve(self, q, l, u):
         status_val, status, it, st, obj, rho_up, x = self._calls.solve(q, l, u)
@@ -369,6 +420,13 @@ class _OsqpCalls:
     @property
     def direct(self) -> bool:
         return self._ext is not None
+
+    def update_hessian(self, Px) -> None:
+        """New values ``Px`` of the Hessian's upper-triangular pattern (CSC order)."""
+        if self._ext is not None and hasattr(self._ext, "update_data_mat"):
+            self._ext.update_data_mat(P_x=Px, P_i=None, A_x=None, A_i=None)
+        else:
+            self._public.update(Px=Px)
 
     def solve(self, q, l, u):
         """``(status_val, status, iterations, solve_time, objective, rho_updates, x)`` for the
@@ -427,9 +485,16 @@ class ProxsuiteBackend:
         self._H, self._Aeq, self._Ain = H, A[self._eq], A[self._in]
         self._initialized = False
         self._cold = True
+        self._new_H = False
 
     def reset(self) -> None:
         self.cold_start()
+
+    def update_hessian(self, H) -> None:
+        """The Hessian of the next solves, ``(nw, nw)`` symmetric (given to ProxQP with the
+        next solve's vectors)."""
+        self._H = np.array(H, dtype=float)
+        self._new_H = True
 
     def cold_start(self) -> None:
         self._cold = True
@@ -456,7 +521,9 @@ class ProxsuiteBackend:
                    self._Ain, lin, uin, lb, ub)
             self._initialized = True
         else:
-            s.update(g=q, b=b if self._eq.size else None, l=lin, u=uin, l_box=lb, u_box=ub)
+            s.update(H=self._H if self._new_H else None, g=q, b=b if self._eq.size else None,
+                     l=lin, u=uin, l_box=lb, u_box=ub)
+        self._new_H = False
         s.solve()
         st = time.perf_counter() - t0
         info = s.results.info
