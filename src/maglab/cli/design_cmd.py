@@ -143,7 +143,7 @@ def register(app: typer.Typer, console) -> None:
         control_horizon: Annotated[int | None, typer.Option(
             "--control-horizon", help="mpc: control horizon.")] = None,
         solver: Annotated[str | None, typer.Option(
-            help="mpc: QP solver, daqp (default), osqp or proxsuite.")] = None,
+            help="mpc, nmpc: QP solver, daqp (default), osqp or proxsuite.")] = None,
         kp: Annotated[float | None, typer.Option("--kp", help="pid: Kp (SI, error r - y).")]
         = None,
         ki: Annotated[float | None, typer.Option("--ki", help="pid: Ki.")] = None,
@@ -261,7 +261,7 @@ def run_design(method: str, preset: str | None, *, at: str | None = None, **opts
     seen = [] if where["position"] is None else setpoint_warnings(plant, [where["position"]])
     if method in NONLINEAR_CONTROLLER_NAMES:  # issue 19 (maglab.experiments.nonlinear_designs)
         result = nonlinear_design_result(method, plant, position=where["position"], Ts=sample,
-                                         save=opts.get("save"))
+                                         save=opts.get("save"), solver=opts.get("solver"))
         # a nonlinear law has no linear loop to judge
         result["warnings"] = result.get("warnings", []) + seen
         return result

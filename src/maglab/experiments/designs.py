@@ -325,10 +325,12 @@ def design_controller(name: str, plant, *, position: float | None = None,
     if name in NONLINEAR_CONTROLLER_NAMES:  # issue 19: maglab.experiments.nonlinear_designs
         from maglab.experiments.nonlinear_designs import design_nonlinear
 
-        if options:
+        extra = {k: v for k, v in options.items() if v is not None}
+        solver = extra.pop("solver", None) if name == "nmpc" else None
+        if extra:
             raise ParameterError(f"{name}: takes no design options here (got "
-                                 f"{', '.join(sorted(options))})")
-        return design_nonlinear(name, plant, position=position, Ts=Ts)
+                                 f"{', '.join(sorted(extra))}; nmpc takes solver)")
+        return design_nonlinear(name, plant, position=position, Ts=Ts, solver=solver)
     _check_options("controller", name, options, CONTROLLER_OPTIONS)
     rec = recipe_for(plant)
     if name not in rec.controllers:

@@ -14,7 +14,8 @@ weights of :mod:`maglab.experiments.designs` (``Q``, ``R``, integral weight).
 * ``super-twisting``: the same surface, ``k1 = 1.5 sqrt(L)``, ``k2 = 1.1 L`` (Levant) for a
   perturbation-rate bound ``L`` [m/s^4];
 * ``gs-lqi``: nodes every ``node_step`` over the feasible travel (a margin from each end);
-* ``nmpc``: ``N = 20`` at the rig's period, one RK4 step per sample.
+* ``nmpc``: ``N = 20`` at the rig's period, one RK4 step per sample, the QP solved by DAQP
+  (``solver=`` one of :data:`~maglab.control.qp_solvers.QP_SOLVERS`).
 
 The values were chosen on the nominal models for a settled, non-saturating response to a
 start 5 mm off (AGH, Inteco) or 0.2 m off (Manna), with the rig's sensor chain and the EKF.
@@ -91,16 +92,19 @@ def _nodes(plant, rec: NonlinearRecipe) -> np.ndarray:
 
 
 def design_nonlinear(name: str, plant, *, position: float | None = None,
-                     Ts: float | None = None):
+                     Ts: float | None = None, solver: str | None = None):
     """The runtime controller ``name`` (one of :data:`NONLINEAR_CONTROLLER_NAMES`) for
     ``plant``, with its family's defaults; ``position`` is the design point of ``nmpc``'s
-    terminal weight (the others are designed over the whole travel)."""
+    terminal weight (the others are designed over the whole travel), ``solver`` its QP solver
+    (default DAQP; the other controllers solve no QP and refuse it)."""
     from maglab.control import nonlinear as nl
     from maglab.experiments.designs import recipe_for
 
     if name not in NONLINEAR_CONTROLLER_NAMES:
         raise ParameterError(f"unknown nonlinear controller {name!r}; allowed: "
                              f"{', '.join(NONLINEAR_CONTROLLER_NAMES)}")
+    if solver is not None and name != "nmpc":
+        raise ParameterError(f"{name}: solves no QP; the solver option is for nmpc only")
     rec = nonlinear_recipe_for(plant)
     lin = recipe_for(plant)
     Ts = lin.Ts if Ts is None else float(Ts)
@@ -120,8 +124,11 @@ def design_nonlinear(name: str, plant, *, position: float | None = None,
     if name == "gs-lqi":
         return nl.gain_scheduled_lqi(plant, nodes=_nodes(plant, rec), Q=lin.Q, R=lin.R,
                                      integral_weight=lin.integral_weight, **kw)
+    from maglab.control.qp_solvers import DEFAULT_SOLVER
+
     return nl.nmpc(plant, horizon=rec.nmpc_horizon, Q=lin.Q, R=lin.R,
-                   integral_weight=lin.integral_weight, position=position, **kw)
+                   integral_weight=lin.integral_weight, position=position,
+                   solver=DEFAULT_SOLVER if solver is None else solver, **kw)
 
 
 def _pairs(values) -> list[list[float]]:
@@ -129,12 +136,13 @@ def _pairs(values) -> list[list[float]]:
 
 
 def nonlinear_design_result(name: str, plant, *, position: float | None = None,
-                            Ts: float | None = None, save: str | None = None) -> dict:
+                            Ts: float | None = None, save: str | None = None,
+                            solver: str | None = None) -> dict:
     """``maglab design NAME`` for a nonlinear controller: the JSON-ready description (the
     keys of the linear designs' result where they apply; ``closed_loop_poles`` are the
     design's error-dynamics poles in the s-plane, or for ``gs-lqi`` the largest frozen-point
     spectral radius in ``design``), optionally saved with :func:`save_nonlinear_design`."""
-    ctrl = design_nonlinear(name, plant, position=position, Ts=Ts)
+    ctrl = design_nonlinear(name, plant, position=position, Ts=Ts, solver=solver)
     poles = getattr(ctrl, "poles", None)
     result = {
         "method": name, "plant": plant.name, "domain": "nonlinear", "Ts": ctrl.Ts,
@@ -149,8 +157,9 @@ def nonlinear_design_result(name: str, plant, *, position: float | None = None,
 
 def save_nonlinear_design(ctrl, path, *, position: float | None = None) -> str:
     """Write a standard nonlinear design to TOML (``method``, ``plant`` preset, ``Ts``,
-    ``position``): the file names the design, :func:`load_nonlinear_design` rebuilds it with
-    the same defaults. Atomic (temporary name, then rename)."""
+    ``position``, ``nmpc``'s ``solver``): the file names the design,
+    :func:`load_nonlinear_design` rebuilds it with the same defaults. Atomic (temporary
+    name, then rename)."""
     from pathlib import Path
 
     from maglab.outputs import write_text
@@ -158,6 +167,8 @@ def save_nonlinear_design(ctrl, path, *, position: float | None = None) -> str:
     lines = [f'method = "{ctrl.method}"', f'plant = "{ctrl.plant.name}"', f"Ts = {ctrl.Ts!r}"]
     if position is not None:
         lines.append(f"position = {float(position)!r}")
+    if getattr(ctrl, "solver", None) is not None:
+        lines.append(f'solver = "{ctrl.solver}"')
     write_text(Path(path), "\n".join(lines) + "\n")
     return str(path)
 
@@ -189,4 +200,5 @@ def load_nonlinear_design(path):
     except (KeyError, TypeError, ValueError) as err:
         raise ParameterError(f"{path}: a nonlinear design needs method, plant and Ts "
                              f"({err})") from None
-    return design_nonlinear(method, get_plant(preset), position=data.get("position"), Ts=Ts)
+    return design_nonlinear(method, get_plant(preset), position=data.get("position"), Ts=Ts,
+                            solver=data.get("solver"))

@@ -68,7 +68,7 @@ from maglab.control.nonlinear.shaper import ReferenceShaper
 from maglab.control.qp_solvers import DEFAULT_SOLVER, QP_SOLVERS, dense_box_qp, make_backend
 from maglab.errors import DesignError, ParameterError
 from maglab.plants import compiled as _k
-from maglab.plants.kernel_api import lane_jacobian, lane_rhs
+from maglab.plants.kernel_api import lane_jacobian
 
 __all__ = ["NonlinearMPC", "nmpc", "rk4_sensitivities", "rti_qp", "rti_update",
            "SOLVER_SETTINGS"]
@@ -92,7 +92,9 @@ def _f_into(kind, TH, xs, uu, K, x, u):
     for i in range(x.size):
         xs[i, 0] = x[i]
     uu[0, 0] = u
-    lane_rhs(kind, TH, 0, xs, uu, K)
+    # the shared compiled entry point (one lane), called: inlined, the family's right-hand
+    # side with its variants took 50 % longer to compile for ~20 % of the sensitivities' time
+    _k.rhs_lanes(kind, TH, xs, uu, K)
 
 
 @njit(cache=True, error_model="numpy")
@@ -380,6 +382,44 @@ def rti_update(Aa, Ba, d, xb, ub, X0, z, solved, su, u_min, u_max, out):
     return solved
 
 
+def _equilibrium_grid(plant):
+    """The equilibria on 399 positions inside the travel (the infeasible ones skipped):
+    ``(grid (G,), x (3, G), u (G,))``, memoized per (frozen) plant: shared by its
+    controllers, never written."""
+    try:
+        hit = _GRIDS.get(plant)
+    except TypeError:  # an unhashable plant: no memo
+        hit = None
+    if hit is not None:
+        return hit
+    from maglab.linear import equilibrium
+
+    p_lo, p_hi = plant.position_bounds
+    grid, xs, us = [], [], []
+    for p in np.linspace(p_lo, p_hi, 401)[1:-1]:
+        try:
+            o = equilibrium(plant, position=float(p))
+        except Exception:  # noqa: BLE001 - infeasible positions are skipped
+            continue
+        grid.append(p)
+        xs.append(o.x)
+        us.append(o.u[0])
+    if len(grid) < 2:
+        raise DesignError(f"nmpc: {plant.name} has fewer than two feasible equilibria in its "
+                          f"travel")
+    out = (np.array(grid), np.ascontiguousarray(np.array(xs).T), np.array(us))
+    try:
+        if len(_GRIDS) >= 16:
+            _GRIDS.clear()
+        _GRIDS[plant] = out
+    except TypeError:
+        pass
+    return out
+
+
+_GRIDS: dict = {}
+
+
 class NonlinearMPC:
     """RTI-SQP nonlinear MPC; see the module docstring. ``needs = "state"``.
 
@@ -454,18 +494,7 @@ class NonlinearMPC:
         self._cost_scale = 1.0 / max(float(np.max(scale**2 * np.diag(Qx))),
                                      self._su**2 * self.R)
         # operating points on a fine grid of the feasible travel
-        grid, xs, us = [], [], []
-        for p in np.linspace(p_lo, p_hi, 401)[1:-1]:
-            try:
-                o = equilibrium(plant, position=float(p))
-            except Exception:  # noqa: BLE001 - infeasible positions are skipped
-                continue
-            grid.append(p)
-            xs.append(o.x)
-            us.append(o.u[0])
-        self._grid = np.array(grid)
-        self._xops = np.ascontiguousarray(np.array(xs).T)  # (3, G)
-        self._uops = np.array(us)
+        self._grid, self._xops, self._uops = _equilibrium_grid(plant)
         self.shaper = ReferenceShaper(w=shaper_bandwidth, Ts=self.Ts)
         self.plan_from_state = bool(plan_from_state)
         self.solver = solver
