@@ -2,17 +2,20 @@
 
 For every controller on every single-axis plant: the median and 99th percentile of one
 ``step`` over a recorded closed-loop trajectory (the states and references of a set-point step,
-so that the NMPC's QP and the inversions do real work). Peers on the same work:
+so that the NMPC's QP and the inversions do real work), with the load average (the machine is
+shared: the p99 is mostly other processes' time slices). Peers on the same work:
 
 * the linear LQI of the same rig (``lqi``, one step of the same contract in Python);
-* for ``nmpc``: maglab's linear MPC (``mpc`` recipe, OSQP) at the same horizon N = 20, and the
-  limit of the NMPC itself, the OSQP ``update`` + ``solve`` of its condensed QP alone (what is
-  left if linearization and condensing cost nothing);
+* for ``nmpc``: each QP solver (DAQP, the default; OSQP; ProxQP), maglab's linear MPC at the
+  same horizon N = 20 (DAQP), and two limits: a hand-written loop of the same RTI step (the two
+  compiled kernels and DAQP's own ``update``/``solve``, no controller wrapper: what is left if
+  maglab's Python costs nothing) and DAQP's solve of the step's QP alone;
 * for the flat laws: the limit is the compiled inversion kernel alone
   (``_invert_compiled``), the only model evaluation of a step.
 
 The nonlinear controllers have no compiled-loop form (``linear_form() is None``): they run in
 the Python loop, so there is no compiled figure. Budget: NMPC under 500 us per step at N = 20.
+The MagnetoShield has no compiled model and no nonlinear designs: not benchmarked.
 
     PYTHONPATH=src python benchmarks/bench_controllers.py [--steps 2000] [--plants agh,...]
 """
@@ -20,6 +23,7 @@ the Python loop, so there is no compiled figure. Budget: NMPC under 500 us per s
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 import numpy as np
@@ -55,11 +59,86 @@ def _fmt(t):
     return f"{np.median(t) * 1e6:8.1f} us  (p99 {np.percentile(t, 99) * 1e6:8.1f})"
 
 
+def _nmpc_limit(ctrl, X, R):
+    """The RTI step by hand: the controller's compiled kernels and DAQP's model directly
+    (the reference planner, the bounds and the shift as the controller does them)."""
+    import daqp
+
+    from maglab.control.nonlinear.nmpc import rti_qp, rti_update
+
+    ctrl.reset()
+    N = ctrl.horizon
+    model = daqp.Model()
+    model.setup(np.eye(N), np.zeros(N), np.zeros((0, N)), np.ones(N), -np.ones(N),
+                np.zeros(N, dtype=np.int32))
+    model.settings = {"primal_tol": 1e-10, "iter_limit": 2000}
+    lo, hi = ctrl.u_min[0], ctrl.u_max[0]
+    xb, ub, X0, u = ctrl._xb, ctrl._ub, ctrl._X0, np.empty(1)
+    args = (ctrl._grid, ctrl._xops, ctrl._uops, ctrl.Q, ctrl.P, ctrl.R, ctrl.Ts, ctrl.ip,
+            ctrl.substeps, ctrl._du, ctrl._su, ctrl._cost_scale, lo, hi, ctrl._Aa, ctrl._Ba,
+            ctrl._d, ctrl._Xr, ctrl._H, ctrl._g, ctrl._lo, ctrl._hi)
+    times, qp, xi, first = np.empty(len(X)), np.empty(len(X)), 0.0, True
+    for k, (x, r) in enumerate(zip(X, R, strict=True)):
+        t0 = time.perf_counter()
+        rf = ctrl.shaper.step(float(r), None if not first else np.array([x[ctrl.ip], 0, 0]))[0]
+        X0[:3] = x
+        X0[3] = xi
+        rti_qp(ctrl._kind, ctrl._th, xb, ub, X0, rf, first, *args)
+        first = False
+        t1 = time.perf_counter()
+        model.update(H=ctrl._H, f=ctrl._g, bupper=ctrl._hi, blower=ctrl._lo)
+        z, _, flag, _ = model.solve()
+        qp[k] = time.perf_counter() - t1
+        rti_update(ctrl._Aa, ctrl._Ba, ctrl._d, xb, ub, X0, z, flag > 0, ctrl._su, lo, hi, u)
+        if lo < u[0] < hi:
+            xi += ctrl.Ts * (x[ctrl.ip] - rf)
+        times[k] = time.perf_counter() - t0
+    return times[10:], qp[10:]
+
+
+def _bench_nmpc(plant, X, R, base):
+    from maglab.control import design_mpc
+    from maglab.control.qp_solvers import QP_SOLVERS
+    from maglab.experiments.nonlinear_designs import design_nonlinear
+    from maglab.linear import equilibrium, linearize
+
+    rows = {}
+    for solver in QP_SOLVERS:
+        ctrl = design_nonlinear("nmpc", plant, solver=solver)
+        _time_steps(ctrl, X, R)  # warm (compiled kernels, solver libraries)
+        t = _time_steps(ctrl, X, R)
+        rows[solver] = t
+        print(f"  {'nmpc ' + solver:24s} {_fmt(t)}   x{np.median(t) / np.median(base):5.1f} "
+              f"of lqi")
+    ctrl = design_nonlinear("nmpc", plant)
+    hand, qp = _nmpc_limit(ctrl, X, R)
+    print(f"  {'  limit: RTI by hand':24s} {_fmt(hand)}")
+    print(f"  {'  limit: DAQP QP only':24s} {_fmt(qp)}")
+    rec = recipe_for(plant)
+    model = linearize(plant, equilibrium(plant, position=rec.position))
+    lo, hi = plant.input_bounds
+    lin = design_mpc(model, Ts=rec.Ts, horizon=ctrl.horizon, Q=np.diag(rec.Q), R=rec.R,
+                     u_min=lo, u_max=hi)
+    _time_steps(lin, X, R)
+    tl = _time_steps(lin, X, R)
+    t = rows["daqp"]
+    print(f"  {'  peer: linear mpc N=20':24s} {_fmt(tl)}   nmpc/mpc "
+          f"x{np.median(t) / np.median(tl):5.2f}")
+    verdict = "within" if np.median(t) < 500e-6 else "OVER"
+    print(f"  nmpc N = {ctrl.horizon} (daqp): median {np.median(t) * 1e6:.0f} us, p99 "
+          f"{np.percentile(t, 99) * 1e6:.0f} us, {verdict} the 500 us budget; by hand "
+          f"x{np.median(t) / np.median(hand):.2f} of the limit")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--steps", type=int, default=2000)
-    ap.add_argument("--plants", default="agh,inteco-rig,manna")
+    ap.add_argument("--plants", default="agh,inteco,inteco-rig,manna")
+    ap.add_argument("--only", default="", help="comma-separated controllers (default all)")
     args = ap.parse_args()
+    only = set(filter(None, args.only.split(",")))
+    print(f"load average {' '.join(f'{v:.2f}' for v in os.getloadavg())} "
+          f"({os.cpu_count()} CPUs)")
     for name in args.plants.split(","):
         plant = get_plant(name)
         X, R = _trajectory(plant, args.steps)
@@ -67,6 +146,11 @@ def main() -> None:
         base = _time_steps(design_controller("lqi", plant), X, R)
         print(f"  {'lqi (linear peer)':24s} {_fmt(base)}")
         for cname in NONLINEAR_CONTROLLER_NAMES:
+            if only and cname not in only:
+                continue
+            if cname == "nmpc":
+                _bench_nmpc(plant, X, R, base)
+                continue
             ctrl = design_controller(cname, plant)
             t = _time_steps(ctrl, X, R)
             print(f"  {cname:24s} {_fmt(t)}   x{np.median(t) / np.median(base):5.1f} of lqi")
@@ -81,30 +165,7 @@ def main() -> None:
                     _invert_compiled(kind, th, x, 0.0, lev.u_min, lev.u_max, lev.iv, 6)
                     ts[k] = time.perf_counter() - t0
                 print(f"  {'  limit: inversion only':24s} {_fmt(ts[10:])}")
-            if cname == "nmpc":
-                qp = []
-                solver = ctrl._solver
-                for _ in range(min(500, len(X))):
-                    t0 = time.perf_counter()
-                    solver.update(q=np.zeros(ctrl.horizon))
-                    solver.solve(raise_error=False)
-                    qp.append(time.perf_counter() - t0)
-                print(f"  {'  limit: OSQP only':24s} {_fmt(np.array(qp))}")
-                lin = design_controller("mpc", plant)
-                from maglab.control import design_mpc
-                from maglab.linear import equilibrium, linearize
-
-                rec = recipe_for(plant)
-                model = linearize(plant, equilibrium(plant, position=rec.position))
-                lo, hi = plant.input_bounds
-                lin = design_mpc(model, Ts=rec.Ts, horizon=ctrl.horizon, Q=np.diag(rec.Q),
-                                 R=rec.R, u_min=lo, u_max=hi)
-                tl = _time_steps(lin, X, R)
-                print(f"  {'  peer: linear mpc N=20':24s} {_fmt(tl)}   nmpc/mpc "
-                      f"x{np.median(t) / np.median(tl):5.2f}")
-                verdict = "within" if np.median(t) < 500e-6 else "OVER"
-                print(f"  nmpc N = {ctrl.horizon}: median {np.median(t) * 1e6:.0f} us, "
-                      f"{verdict} the 500 us budget")
+    print(f"\nload average {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
 
 
 if __name__ == "__main__":
