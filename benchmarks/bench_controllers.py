@@ -2,8 +2,9 @@
 
 For every controller on every single-axis plant: the median and 99th percentile of one
 ``step`` over a recorded closed-loop trajectory (the states and references of a set-point step,
-so that the NMPC's QP and the inversions do real work), with the load average (the machine is
-shared: the p99 is mostly other processes' time slices). Peers on the same work:
+so that the NMPC's QP and the inversions do real work), the best of three repetitions (by
+median), with the load average and the p99 of the thread's CPU time next to the wall p99 (the
+machine is shared: a wall p99 is mostly other processes' time slices). Peers on the same work:
 
 * the linear LQI of the same rig (``lqi``, one step of the same contract in Python);
 * for ``nmpc``: each QP solver (DAQP, the default; OSQP; ProxQP), maglab's linear MPC at the
@@ -45,18 +46,53 @@ def _trajectory(plant, steps):
     return tr.states, tr.reference
 
 
-def _time_steps(ctrl, X, R, repeat=1):
-    ctrl.reset()
-    times = np.empty(len(X))
-    for k, (x, r) in enumerate(zip(X, R, strict=True)):
-        t0 = time.perf_counter()
-        ctrl.step(x, r)
-        times[k] = time.perf_counter() - t0
-    return times[10:]  # the first steps build the plan
+class _Timer:
+    """Wall time (``perf_counter``) and this thread's CPU time (``thread_time``) of the
+    samples, [s]: the CPU time leaves out the time slices other processes took, which is most
+    of a wall p99 on a shared machine."""
+
+    def __init__(self, count):
+        self.wall, self.cpu = np.empty(count), np.empty(count)
+
+    def start(self):
+        self._w, self._c = time.perf_counter(), time.thread_time()
+
+    def stop(self, k):
+        self.wall[k] = time.perf_counter() - self._w
+        self.cpu[k] = time.thread_time() - self._c
+
+    def skip(self, first):
+        self.wall, self.cpu = self.wall[first:], self.cpu[first:]
+        return self
+
+
+def _best(run, repeat):
+    """The repetition of ``run()`` (a :class:`_Timer`) with the lowest median: the load of a
+    shared machine comes in bursts, which the other repetitions absorb."""
+    runs = [run() for _ in range(repeat)]
+    return min(runs, key=lambda t: float(np.median(t.wall)))
+
+
+def _time_steps(ctrl, X, R, repeat=3):
+    def run():
+        ctrl.reset()
+        t = _Timer(len(X))
+        for k, (x, r) in enumerate(zip(X, R, strict=True)):
+            t.start()
+            ctrl.step(x, r)
+            t.stop(k)
+        return t.skip(10)  # the first steps build the plan
+
+    return _best(run, repeat)
+
+
+def _med(t):
+    return float(np.median(t.wall))
 
 
 def _fmt(t):
-    return f"{np.median(t) * 1e6:8.1f} us  (p99 {np.percentile(t, 99) * 1e6:8.1f})"
+    return (f"{np.median(t.wall) * 1e6:8.1f} us  (p99 {np.percentile(t.wall, 99) * 1e6:8.1f}, "
+            f"CPU p99 {np.percentile(t.cpu, 99) * 1e6:7.1f})")
 
 
 def _nmpc_limit(ctrl, X, R):
@@ -77,23 +113,23 @@ def _nmpc_limit(ctrl, X, R):
     args = (ctrl._grid, ctrl._xops, ctrl._uops, ctrl.Q, ctrl.P, ctrl.R, ctrl.Ts, ctrl.ip,
             ctrl.substeps, ctrl._du, ctrl._su, ctrl._cost_scale, lo, hi, ctrl._Aa, ctrl._Ba,
             ctrl._d, ctrl._Xr, ctrl._H, ctrl._g, ctrl._lo, ctrl._hi)
-    times, qp, xi, first = np.empty(len(X)), np.empty(len(X)), 0.0, True
+    times, qp, xi, first = _Timer(len(X)), _Timer(len(X)), 0.0, True
     for k, (x, r) in enumerate(zip(X, R, strict=True)):
-        t0 = time.perf_counter()
+        times.start()
         rf = ctrl.shaper.step(float(r), None if not first else np.array([x[ctrl.ip], 0, 0]))[0]
         X0[:3] = x
         X0[3] = xi
         rti_qp(ctrl._kind, ctrl._th, xb, ub, X0, rf, first, *args)
         first = False
-        t1 = time.perf_counter()
+        qp.start()
         model.update(H=ctrl._H, f=ctrl._g, bupper=ctrl._hi, blower=ctrl._lo)
         z, _, flag, _ = model.solve()
-        qp[k] = time.perf_counter() - t1
+        qp.stop(k)
         rti_update(ctrl._Aa, ctrl._Ba, ctrl._d, xb, ub, X0, z, flag > 0, ctrl._su, lo, hi, u)
         if lo < u[0] < hi:
             xi += ctrl.Ts * (x[ctrl.ip] - rf)
-        times[k] = time.perf_counter() - t0
-    return times[10:], qp[10:]
+        times.stop(k)
+    return times.skip(10), qp.skip(10)
 
 
 def _bench_nmpc(plant, X, R, base):
@@ -105,13 +141,12 @@ def _bench_nmpc(plant, X, R, base):
     rows = {}
     for solver in QP_SOLVERS:
         ctrl = design_nonlinear("nmpc", plant, solver=solver)
-        _time_steps(ctrl, X, R)  # warm (compiled kernels, solver libraries)
-        t = _time_steps(ctrl, X, R)
+        t = _time_steps(ctrl, X, R)  # (the first repetition warms the solver library)
         rows[solver] = t
-        print(f"  {'nmpc ' + solver:24s} {_fmt(t)}   x{np.median(t) / np.median(base):5.1f} "
-              f"of lqi")
+        print(f"  {'nmpc ' + solver:24s} {_fmt(t)}   x{_med(t) / _med(base):5.1f} of lqi")
     ctrl = design_nonlinear("nmpc", plant)
-    hand, qp = _nmpc_limit(ctrl, X, R)
+    pairs = [_nmpc_limit(ctrl, X, R) for _ in range(3)]
+    hand, qp = min(pairs, key=lambda p: float(np.median(p[0].wall)))
     print(f"  {'  limit: RTI by hand':24s} {_fmt(hand)}")
     print(f"  {'  limit: DAQP QP only':24s} {_fmt(qp)}")
     rec = recipe_for(plant)
@@ -119,15 +154,15 @@ def _bench_nmpc(plant, X, R, base):
     lo, hi = plant.input_bounds
     lin = design_mpc(model, Ts=rec.Ts, horizon=ctrl.horizon, Q=np.diag(rec.Q), R=rec.R,
                      u_min=lo, u_max=hi)
-    _time_steps(lin, X, R)
     tl = _time_steps(lin, X, R)
     t = rows["daqp"]
     print(f"  {'  peer: linear mpc N=20':24s} {_fmt(tl)}   nmpc/mpc "
-          f"x{np.median(t) / np.median(tl):5.2f}")
-    verdict = "within" if np.median(t) < 500e-6 else "OVER"
-    print(f"  nmpc N = {ctrl.horizon} (daqp): median {np.median(t) * 1e6:.0f} us, p99 "
-          f"{np.percentile(t, 99) * 1e6:.0f} us, {verdict} the 500 us budget; by hand "
-          f"x{np.median(t) / np.median(hand):.2f} of the limit")
+          f"x{_med(t) / _med(tl):5.2f}")
+    verdict = "within" if _med(t) < 500e-6 else "OVER"
+    print(f"  nmpc N = {ctrl.horizon} (daqp): median {_med(t) * 1e6:.0f} us, p99 "
+          f"{np.percentile(t.wall, 99) * 1e6:.0f} us (CPU p99 "
+          f"{np.percentile(t.cpu, 99) * 1e6:.0f} us), {verdict} the 500 us budget; "
+          f"x{_med(t) / _med(hand):.2f} of the hand-written limit")
 
 
 def main() -> None:
@@ -153,18 +188,18 @@ def main() -> None:
                 continue
             ctrl = design_controller(cname, plant)
             t = _time_steps(ctrl, X, R)
-            print(f"  {cname:24s} {_fmt(t)}   x{np.median(t) / np.median(base):5.1f} of lqi")
+            print(f"  {cname:24s} {_fmt(t)}   x{_med(t) / _med(base):5.1f} of lqi")
             if cname == "flatness":
                 from maglab.control.nonlinear.levitator import _invert_compiled
 
                 lev = ctrl.levitator
                 kind, th = lev._spec
-                ts = np.empty(len(X))
+                ts = _Timer(len(X))
                 for k, x in enumerate(X):
-                    t0 = time.perf_counter()
+                    ts.start()
                     _invert_compiled(kind, th, x, 0.0, lev.u_min, lev.u_max, lev.iv, 6)
-                    ts[k] = time.perf_counter() - t0
-                print(f"  {'  limit: inversion only':24s} {_fmt(ts[10:])}")
+                    ts.stop(k)
+                print(f"  {'  limit: inversion only':24s} {_fmt(ts.skip(10))}")
     print(f"\nload average {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
 
 
