@@ -25,10 +25,10 @@ from maglab.linear import equilibrium
 from maglab.plants import get_plant
 from maglab.plants.compiled import kernel_spec
 
-PLANTS = ("agh", "inteco-rig", "manna")
+PLANTS = ("agh", "inteco-rig", "manna", "magnetoshield")
 FLAT = ("flatness", "backstepping", "smc", "super-twisting")
-POS = {"agh": 0.015, "inteco-rig": 0.010, "manna": 0.5}
-SPAN = {"agh": 0.004, "inteco-rig": 0.003, "manna": 0.1}
+POS = {"agh": 0.015, "inteco-rig": 0.010, "manna": 0.5, "magnetoshield": 0.0145}
+SPAN = {"agh": 0.004, "inteco-rig": 0.003, "manna": 0.1, "magnetoshield": 0.0015}
 
 
 @pytest.fixture(scope="module", params=PLANTS)

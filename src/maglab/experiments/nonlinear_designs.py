@@ -18,7 +18,9 @@ weights of :mod:`maglab.experiments.designs` (``Q``, ``R``, integral weight).
   (``solver=`` one of :data:`~maglab.control.qp_solvers.QP_SOLVERS`).
 
 The values were chosen on the nominal models for a settled, non-saturating response to a
-start 5 mm off (AGH, Inteco) or 0.2 m off (Manna), with the rig's sensor chain and the EKF.
+start 5 mm off (AGH, Inteco) or 0.2 m off (Manna), with the rig's sensor chain and the EKF;
+the MagnetoShield's on its staircase (``shield-stairs``, 13-15 mm) with its Hall sensor, 8-bit
+D/A and the EKF (slower error poles than its open-loop pole end stuck to the coil).
 """
 
 from __future__ import annotations
@@ -63,6 +65,11 @@ _RECIPES = {
         family="inteco", shaper_bandwidth=25.0, flat_poles=(-8.0, -25.0, -35.0, -45.0),
         backstepping_c=(8.0, 20.0, 25.0, 30.0), surface_poles=(-8.0, -25.0, -35.0),
         eta=300.0, phi=6.0, twisting_L=2000.0, node_step=2e-3, node_margin=1e-3),
+    "magnetoshield": NonlinearRecipe(
+        # the magnet's open-loop pole sqrt(4 g / y) ~ 53 rad/s at 14 mm: error poles beyond it
+        family="magnetoshield", shaper_bandwidth=25.0, flat_poles=(-20.0, -50.0, -70.0, -90.0),
+        backstepping_c=(20.0, 50.0, 70.0, 90.0), surface_poles=(-20.0, -50.0, -70.0),
+        eta=300.0, phi=6.0, twisting_L=5000.0, node_step=1e-3, node_margin=0.5e-3),
     "manna": NonlinearRecipe(
         family="manna", shaper_bandwidth=3.0, flat_poles=(-2.0, -6.0, -8.0, -10.0),
         backstepping_c=(2.0, 5.0, 6.0, 8.0), surface_poles=(-2.0, -6.0, -8.0),
@@ -77,7 +84,7 @@ def nonlinear_recipe_for(plant) -> NonlinearRecipe:
     family = recipe_for(plant).family
     if family not in _RECIPES:
         raise ParameterError(f"{plant.name}: the nonlinear controllers are for the single-axis "
-                             f"rigs (agh, the Inteco family, manna), not {family}")
+                             f"rigs ({', '.join(_RECIPES)}), not {family}")
     if len(plant.states) != 3 or len(plant.inputs) != 1:
         raise ParameterError(f"{plant.name}: the nonlinear controllers need the single-coil "
                              f"configuration (3 states, 1 input)")
