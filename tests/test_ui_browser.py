@@ -10,7 +10,6 @@ run's own recording (its JSON sidecar) for the tuning change and the trip.
 import json
 import subprocess
 import sys
-import time
 
 import pytest
 
@@ -46,6 +45,27 @@ def _reply(page, rid, timeout=20.0):
     page.wait_for_function(f"window.maglab.replies.some(r => r.id === {rid})",
                            timeout=timeout * 1000)
     return page.evaluate(f"window.maglab.replies.find(r => r.id === {rid})")
+
+
+def estop_hops(estop: dict, trip: dict) -> dict:
+    """Each hop of the emergency stop [ms], from the page's stamps (``window.maglab.estop``),
+    the servers' (the reply: ``server_rx``, ``request_wall``, ``wall``) and the trip event's
+    ``page_server_wall``; cross-process hops on the wall clock (CLOCK_REALTIME), hops within
+    the page on its own clock (``performance.now()``)."""
+    reply = estop["reply"]
+    queued = estop["handlerPerf"] - estop["eventPerf"]
+    click_wall = estop["handlerWall"] - queued
+    return {
+        "click -> handler": queued,
+        "handler -> page server": reply["server_rx"] * 1e3 - estop["handlerWall"],
+        "page server -> endpoint": (reply["request_wall"] - reply["server_rx"]) * 1e3,
+        "endpoint -> loop's safe value": (reply["wall"] - reply["request_wall"]) * 1e3,
+        "click -> safe value": reply["wall"] * 1e3 - click_wall,
+        "safe value -> trip at page server": (trip["page_server_wall"] - reply["wall"]) * 1e3,
+        "page server -> page": estop["tripWall"] - trip["page_server_wall"] * 1e3,
+        "page -> shown": estop["shownPerf"] - estop["tripPerf"],
+        "click -> shown": estop["shownPerf"] - estop["eventPerf"],
+    }
 
 
 def test_scope_tuning_refusal_screenshot_and_emergency_stop(ui, tmp_path):
@@ -85,14 +105,20 @@ def test_scope_tuning_refusal_screenshot_and_emergency_stop(ui, tmp_path):
         assert non_blank(shot)
         # the emergency stop: the run trips with reason operator
         page.click("#estop")
-        page.wait_for_function("window.maglab.trip !== null", timeout=10000)
-        # from the button's handler to the loop's trip event shown in the page
-        latency_ms = page.evaluate("window.maglab.tripAt - window.maglab.estopAt")
+        page.wait_for_function("window.maglab.estop && window.maglab.estop.shownPerf !== null"
+                               " && window.maglab.estop.reply !== null", timeout=20000)
+        estop = page.evaluate("window.maglab.estop")
         trip = page.evaluate("window.maglab.trip")
-        assert trip["reason"] == "operator"
+        assert estop["reply"]["ok"], estop["reply"]
+        assert trip["reason"] == "operator" and trip["k"] == estop["reply"]["k"]
         page.wait_for_function("window.maglab.ended !== null", timeout=20000)
         assert page.evaluate("window.maglab.ended") == "tripped"
-        print(f"emergency stop: click to trip shown in the page {latency_ms:.1f} ms")
+        hops = estop_hops(estop, trip)
+        draw = page.evaluate("window.maglab.draw")
+        print("emergency stop, ms (wall clock: time.time() / Date.now()): "
+              + ", ".join(f"{k} {v:.1f}" for k, v in hops.items())
+              + f"; page draws {draw['n']}, mean {draw['totalMs'] / max(draw['n'], 1):.1f} ms, "
+              f"max {draw['maxMs']:.1f} ms")
         page.wait_for_selector("#runs td.run-status:text('tripped')", timeout=20000)
         page.wait_for_selector("#runs a:text-matches('\\.mat$')", timeout=30000)
         links = page.eval_on_selector_all("#runs a", "els => els.map(e => e.textContent)")
@@ -103,7 +129,11 @@ def test_scope_tuning_refusal_screenshot_and_emergency_stop(ui, tmp_path):
     change = [e for e in side["tuning"] if e.get("kind") == "controller"]
     assert change and change[0]["k"] == k_applied
     assert change[0]["gains"]["kp"] == pytest.approx(new_kp)
-    # the trip came within the 50 ms the issue asks, counted in the loop's own samples from
-    # the sample the stop request was applied at (the recording's trip.k)
-    assert side["trip"]["k"] > k_applied
-    time.sleep(0)
+    # the recording's trip is the one the page was told of: the sample the loop commanded
+    # the safe value at, after the tuning change, at its wall-clock time; the hops in order
+    # (1 ms: Date.now()'s resolution) and the whole within a bound no loaded machine reaches
+    # unless the stop was lost (the figures are printed above, not asserted)
+    rec = side["trip"]
+    assert rec["k"] == trip["k"] > k_applied and rec["wall"] == trip["wall"]
+    assert all(v >= -1.0 for v in hops.values()), hops
+    assert hops["click -> safe value"] < 10_000

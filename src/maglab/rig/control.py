@@ -6,6 +6,14 @@ loop: changes go to the loop through a mailbox (a ``deque``, appended here, popp
 loop between samples) and come back acknowledged; telemetry is read from the recorder's ring
 buffer at the server's pace, decimated per subscriber; a subscriber that reads too slowly
 skips ahead (``dropped``) and its backlog is capped.
+
+The emergency stop has the shortest path: it is put at the head of the mailbox as soon as
+its line is read (ahead of any change waiting there), the loop commands the safe value at its
+next sample and wakes this thread (a socket pair in the selector, no polling interval) to
+send the reply and the trip event at once; replies and events are queued ahead of telemetry,
+and the sockets have ``TCP_NODELAY``. Changes that take long to build (``load_controller``,
+``redesign``, a named reference signal) are built on a worker thread, so the selector always
+reads the next request (an emergency stop behind a redesign is not kept waiting).
 """
 
 from __future__ import annotations
@@ -16,7 +24,9 @@ import math
 import selectors
 import socket
 import threading
+import time
 from collections import deque
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 from maglab.errors import MaglabError, ParameterError
@@ -56,7 +66,9 @@ class _Client:
     def __init__(self, sock) -> None:
         self.sock = sock
         self.inbuf = b""
-        self.out = bytearray()
+        self.out = bytearray()  # telemetry lines
+        self.urgent = bytearray()  # replies and events: sent ahead of the telemetry
+        self.cut = 0  # bytes left of a telemetry line the socket took only part of
         self.decimation = 0
         self.cursor = 0
         self.dropped = 0
@@ -82,10 +94,25 @@ class ControlServer(threading.Thread):
         self.address = f"{host_}:{port_}"
         self.sel = selectors.DefaultSelector()
         self.sel.register(self.lsock, selectors.EVENT_READ)
+        # the loop (and the builder) wake the selector through this pair: no polling delay
+        self._wake_r, self._wake_w = socket.socketpair()
+        self._wake_r.setblocking(False)
+        self._wake_w.setblocking(False)
+        self.sel.register(self._wake_r, selectors.EVENT_READ)
         self.clients: dict[int, _Client] = {}
         self._halt = threading.Event()
         self.events: deque = deque()  # appended by the loop: broadcast to every client
         self.pending: list = []  # (client, request, Change) waiting for the loop
+        self.built: deque = deque()  # (client, request, Change | exception) from the builder
+        self._builder = ThreadPoolExecutor(max_workers=1, thread_name_prefix="maglab-build")
+        state.notify = self.wake
+
+    def wake(self) -> None:
+        """Wake the server thread now (called by the loop after a change or a trip)."""
+        try:
+            self._wake_w.send(b"\0")
+        except (BlockingIOError, OSError):
+            pass  # already awake (the pair is full) or closing
 
     # ------------------------------------------------------------------ loop
     def run(self) -> None:
@@ -96,8 +123,11 @@ class ControlServer(threading.Thread):
             for key, _ in self.sel.select(timeout=0.005):
                 if key.fileobj is self.lsock:
                     self._accept()
+                elif key.fileobj is self._wake_r:
+                    self._drain_wake()
                 else:
                     self._read(key.fileobj)
+            self._take_built()
             self._answer_pending()
             self._broadcast_events()
             self._telemetry()
@@ -105,15 +135,26 @@ class ControlServer(threading.Thread):
         self._broadcast_events()
         end = {"op": "end", "status": self.state.status, "trip": self.state.trip}
         for c in list(self.clients.values()):
-            self._send(c, end)
+            self._send(c, end, urgent=False)  # the last line, after the telemetry
         self._write_all()
         for c in list(self.clients.values()):
             self._drop(c)
         self.lsock.close()
+        self._builder.shutdown(wait=False, cancel_futures=True)
+        self._wake_r.close()
 
     def close(self) -> None:
         self._halt.set()
+        self.wake()
         self.join(timeout=2.0)
+        self._wake_w.close()
+
+    def _drain_wake(self) -> None:
+        try:
+            while self._wake_r.recv(4096):
+                pass
+        except (BlockingIOError, InterruptedError, OSError):
+            pass
 
     # --------------------------------------------------------------- sockets
     def _accept(self) -> None:
@@ -122,6 +163,8 @@ class ControlServer(threading.Thread):
         except BlockingIOError:
             return
         sock.setblocking(False)
+        if sock.family in (socket.AF_INET, socket.AF_INET6):  # small lines go out at once
+            sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         self.clients[sock.fileno()] = _Client(sock)
         self.sel.register(sock, selectors.EVENT_READ)
 
@@ -152,20 +195,40 @@ class ControlServer(threading.Thread):
             if line.strip():
                 self._request(c, line)
 
-    def _send(self, c: _Client, obj) -> None:
-        c.out += (json.dumps(_finite(obj), allow_nan=False) + "\n").encode()
+    def _send(self, c: _Client, obj, *, urgent: bool = True) -> None:
+        line = (json.dumps(_finite(obj), allow_nan=False) + "\n").encode()
+        (c.urgent if urgent else c.out).extend(line)
 
     def _write_all(self) -> None:
         for c in list(self.clients.values()):
-            if not c.out:
-                continue
             try:
-                n = c.sock.send(c.out)
-                del c.out[:n]
+                self._write(c)
             except (BlockingIOError, InterruptedError):
                 pass
             except OSError:
                 self._drop(c)
+
+    @staticmethod
+    def _write(c: _Client) -> None:
+        """Replies and events first, then telemetry; never two lines interleaved (a line the
+        socket took only part of is finished before anything else)."""
+        if c.cut:  # the rest of a telemetry line the last send cut
+            n = c.sock.send(c.out[:c.cut])
+            del c.out[:n]
+            c.cut -= n
+            if c.cut:
+                return
+        while c.urgent:
+            n = c.sock.send(c.urgent)
+            del c.urgent[:n]
+            if c.urgent:
+                return  # continued first next time
+        if c.out:
+            n = c.sock.send(c.out)
+            ends_line = n > 0 and c.out[n - 1] == 10
+            del c.out[:n]
+            if c.out and not ends_line:
+                c.cut = c.out.find(b"\n") + 1
 
     # -------------------------------------------------------------- requests
     def _request(self, c: _Client, line: bytes) -> None:
@@ -193,11 +256,18 @@ class ControlServer(threading.Thread):
             elif op == "unsubscribe":
                 c.decimation = 0
                 self._send(c, {**base, "ok": True})
-            elif op in ("set_reference", "set_gains", "load_controller", "redesign", "stop",
-                        "estop"):
+            elif op in ("estop", "stop"):
                 change = self._change(op, req)
-                self.state.mailbox.append(change)
+                if op == "estop":  # ahead of every change waiting in the mailbox
+                    self.state.mailbox.appendleft(change)
+                else:
+                    self.state.mailbox.append(change)
                 self.pending.append((c, base, change))
+            elif op in ("set_reference", "set_gains", "load_controller", "redesign"):
+                # built on the worker (one, so changes keep their order); this thread goes on
+                # reading (an emergency stop is never queued behind a redesign)
+                fut = self._builder.submit(self._change, op, req)
+                fut.add_done_callback(lambda f, c=c, base=base: self._on_built(c, base, f))
             else:
                 raise ParameterError(f"unknown op {op!r}; allowed: hello, status, "
                                      "set_reference, set_gains, load_controller, redesign, "
@@ -209,8 +279,8 @@ class ControlServer(threading.Thread):
         st = self.state
         if op == "stop":
             return Change("stop", detail={"by": "control endpoint"})
-        if op == "estop":
-            return Change("estop", detail={"by": "operator"})
+        if op == "estop":  # request_wall: CLOCK_REALTIME [s] when its line was read
+            return Change("estop", detail={"by": "operator", "request_wall": time.time()})
         if op == "set_reference" and req.get("name") is not None:
             name = req.get("name")
             if not isinstance(name, str):
@@ -256,9 +326,28 @@ class ControlServer(threading.Thread):
             values.update({k: float(v) for k, v in gains.items()})
             ctrl.set_gains(values["kp"], values["ki"], values["kd"])
             return Change("controller", ctrl, detail={"gains": values})
-        # load_controller: built here, in the server thread; the loop only swaps it in
+        # load_controller: built here, on the worker; the loop only swaps it in
         ctrl, name = st.build_controller(path=req.get("path"), name=req.get("name"))
         return Change("controller", ctrl, detail={"controller": name})
+
+    def _on_built(self, c: _Client, base: dict, fut) -> None:  # on the worker thread
+        self.built.append((c, base, fut))
+        self.wake()
+
+    def _take_built(self) -> None:
+        while self.built:
+            c, base, fut = self.built.popleft()
+            try:
+                change = fut.result()
+            except (MaglabError, ValueError, TypeError, KeyError, OSError) as exc:
+                self._send(c, {**base, "ok": False, "error": " ".join(str(exc).split())})
+                continue
+            except Exception as exc:  # noqa: BLE001 - a request never ends the server
+                self._send(c, {**base, "ok": False,
+                               "error": f"{base['op']}: {type(exc).__name__}: {exc}"})
+                continue
+            self.state.mailbox.append(change)
+            self.pending.append((c, base, change))
 
     def _answer_pending(self) -> None:
         keep = []
@@ -298,7 +387,7 @@ class ControlServer(threading.Thread):
             for row in rows:
                 if int(row[0]) % c.decimation == 0:
                     self._send(c, {"op": "telemetry", **self.state.telemetry(row),
-                                   "dropped": c.dropped})
+                                   "dropped": c.dropped}, urgent=False)
 
 
 def _finite(obj):

@@ -93,6 +93,7 @@ class LoopState:
         self.period = period
         self._build = build_controller
         self.mailbox: deque = deque()
+        self.notify = _nothing  # the endpoint's wake-up: called after a change or a trip
         self.status = "running"
         self.finished = False
         self.trip = None
@@ -161,6 +162,10 @@ class LoopState:
         last = self.telemetry(self.ring.data[(head - 1) % self.ring.capacity]) if head else None
         return {"status": self.status, "k": self.k, "samples": head, "misses": self.misses,
                 "trip": self.trip, "last": last, "controller": self.controller_name}
+
+
+def _nothing() -> None:
+    pass
 
 
 def _sampled_reference(reference, steps: int, Ts: float) -> np.ndarray:
@@ -312,18 +317,22 @@ def run_loop(rig, plant, stepper, reference, *, duration: float, out_dir=None,
                 if change.kind == "stop":
                     change.result.update(k=k, t=k * Ts)
                     change.done.set()
+                    state.notify()
                     status = "interrupted"
                     stop_info = {"reason": "stop requested over the control endpoint",
                                  "t": k * Ts, "k": k}
                     break
                 if change.kind == "estop":  # the operator's emergency stop: a trip
                     rig.write(safe, enable=False)  # the safe value at once
+                    wall = time.time()  # CLOCK_REALTIME: comparable with the requester's
                     u_hold[:] = safe
-                    change.result.update(k=k, t=k * Ts)
-                    change.done.set()
                     status = "tripped"
-                    trip = {"reason": "operator", "t": k * Ts, "k": k,
+                    trip = {"reason": "operator", "t": k * Ts, "k": k, "wall": wall,
+                            "request_wall": change.detail.get("request_wall"),
                             "detail": "emergency stop over the control endpoint"}
+                    change.result.update(k=k, t=k * Ts, wall=wall,
+                                         request_wall=trip["request_wall"])
+                    change.done.set()
                     break
                 u_before = float(stepper.u[0])
                 if change.kind == "reference":
@@ -343,6 +352,7 @@ def run_loop(rig, plant, stepper, reference, *, duration: float, out_dir=None,
                 if server is not None:
                     server.events.append({"op": "event", "kind": "tuning", "k": k,
                                           "t": k * Ts, "detail": change.detail})
+                state.notify()
             r = refs[k] if r_override is None else r_override
             ok = rig.read(max(deadline + int(budget * 1e9) - time.monotonic_ns(), 0) * 1e-9)
             row = ring.row()
@@ -375,6 +385,7 @@ def run_loop(rig, plant, stepper, reference, *, duration: float, out_dir=None,
                 reason = sup.check_timing(missed)
             if reason is not None:
                 rig.write(safe, enable=False)  # the safe value at once
+                wall = time.time()
                 u_hold[:] = safe
             row[0] = k
             row[1] = (wake - t0) * 1e-9
@@ -392,7 +403,8 @@ def run_loop(rig, plant, stepper, reference, *, duration: float, out_dir=None,
             ring.commit()
             if reason is not None:
                 status = "rig-lost" if reason == "host-watchdog" else "tripped"
-                trip = {"reason": reason, "t": k * Ts, "k": k, "detail": sup.detail}
+                trip = {"reason": reason, "t": k * Ts, "k": k, "wall": wall,
+                        "detail": sup.detail}
                 break
             if missed:  # skip the deadlines already passed: the rig holds the command
                 nxt = (end - t0) // Ts_ns + 1
@@ -402,6 +414,9 @@ def run_loop(rig, plant, stepper, reference, *, duration: float, out_dir=None,
                 k += 1
             state.misses = misses
     finally:
+        if server is not None and trip is not None:  # told at once, before the rig's stop
+            server.events.append({"op": "event", "kind": "trip", **trip})
+            state.notify()
         if rt is not None:
             leave_realtime(rt)
         try:
@@ -415,8 +430,6 @@ def run_loop(rig, plant, stepper, reference, *, duration: float, out_dir=None,
             live_stop.set()
         state.status = status
         state.trip = trip
-        if server is not None and trip is not None:
-            server.events.append({"op": "event", "kind": "trip", **trip})
         state.finished = True
         for change in list(state.mailbox):
             change.result["error"] = "the run has ended"

@@ -12,12 +12,21 @@ Routes (every one behind the access token when the server listens beyond loopbac
 ``WS  /ws``               telemetry batches to the page; the page's requests to the loop
 ========================  =========================================================
 
-The hub (:class:`Hub`) holds one :class:`~maglab.ui.control_client.ControlClient` to the
-running loop, subscribed to its telemetry at ``decimation``; samples are batched and sent to
-every page ``FRAME_RATE`` times a second. Each page has a queue of one batch: a page that has
+The hub (:class:`Hub`) holds two :class:`~maglab.ui.control_client.ControlClient`
+connections to the running loop: one subscribed to its telemetry at ``decimation`` (samples
+are batched and sent to every page ``FRAME_RATE`` times a second), and one that carries only
+the page's requests, their replies and the loop's events, so that an emergency stop and its
+trip never queue behind telemetry. Each page has a queue of one batch: a page that has
 not taken the last batch loses it (counted in ``dropped``), so neither the loop nor the
 server ever waits for a browser (:class:`PageOutbox`; events, replies and the end are never
 dropped).
+
+Each page's requests are carried out concurrently (a redesign that takes seconds does
+not hold up the next request); an ``estop`` is forwarded at once, as it is read. Its reply and
+the trip event carry wall-clock stamps (CLOCK_REALTIME seconds, ``time.time()``):
+``server_rx`` (this server read it), ``request_wall`` (the endpoint read it), ``wall`` (the
+loop commanded the safe value) and, on the trip event, ``page_server_wall`` (it reached this
+server), for the page to time each hop.
 
 Requests from the page (JSON objects with ``op``): ``start`` (``maglab ui`` only; the run's
 settings), ``stop`` (safe stop, status ``interrupted``), ``estop`` (the emergency stop: the
@@ -114,7 +123,8 @@ class Hub:
         self.manager = manager
         self.decimation = int(decimation)
         self.launch = launch  # pages may start runs (maglab ui) or not (rig run --ui)
-        self.client: ControlClient | None = None
+        self.client: ControlClient | None = None  # telemetry
+        self.commands: ControlClient | None = None  # requests, replies, events
         self.run_id: str | None = None
         self.hello: dict | None = None
         self.last_status: dict = {}
@@ -129,17 +139,19 @@ class Hub:
     async def attach(self, run_id: str, *, timeout: float = 30.0) -> dict:
         """Connect to a run's control endpoint, subscribe, and tell the pages."""
         async with self._connect_lock:
-            if self.client is not None:
-                await self.client.close()
+            await self._close_clients()
             info = self.manager.get(run_id)
-            client = ControlClient(info.control, on_message=self._on_loop_message)
+            commands = ControlClient(info.control, on_message=self._on_loop_event)
+            client = ControlClient(info.control, on_message=self._on_telemetry)
             try:
-                hello = await client.connect(timeout=timeout)
+                hello = await commands.connect(timeout=timeout)
+                await client.connect(timeout=timeout)
                 await client.request("subscribe", decimation=self.decimation)
             except ControlError:
                 await client.close()
+                await commands.close()
                 raise
-            self.client, self.run_id, self.hello = client, run_id, hello
+            self.client, self.commands, self.run_id, self.hello = client, commands, run_id, hello
             self._batch.clear()
             self.events = []
             await self.broadcast({"type": "hello", "run": info.as_dict(), "hello": hello})
@@ -164,14 +176,25 @@ class Hub:
             except ControlError:
                 await asyncio.sleep(0.2)
 
-    async def _on_loop_message(self, msg: dict) -> None:
-        kind = msg.get("op")
-        if kind == "telemetry":
+    async def _close_clients(self) -> None:
+        for c in (self.client, self.commands):
+            if c is not None:
+                await c.close()
+
+    async def _on_telemetry(self, msg: dict) -> None:
+        """The telemetry connection: samples only (its copies of the events are ignored)."""
+        if msg.get("op") == "telemetry":
             self.samples_seen += 1
             self._batch.append(msg)
             if len(self._batch) > 20_000:  # no page for a long time: keep the newest
                 del self._batch[:10_000]
-        elif kind in ("event", "end"):
+
+    async def _on_loop_event(self, msg: dict) -> None:
+        """The command connection: the loop's events and its end, to every page at once."""
+        kind = msg.get("op")
+        if kind in ("event", "end"):
+            if kind == "event" and msg.get("kind") == "trip":
+                msg = {**msg, "page_server_wall": time.time()}
             self.events.append(msg)
             if kind == "end" and self.run_id is not None:
                 self.manager.mark_ended(self.run_id, str(msg.get("status", "ended")))
@@ -220,12 +243,12 @@ class Hub:
             # the background, for as long as the process lives
             asyncio.create_task(self._attach_started(info))
             return {"ok": True, "run": info.as_dict()}
-        if self.client is None or self.client.closed.is_set():
+        if self.commands is None or self.commands.closed.is_set():
             raise ParameterError("no run is going; start one first")
         if op == "estop":
-            reply = await self.client.request("estop", timeout=1.0)
+            reply = await self.commands.request("estop", timeout=2.0)
         else:
-            reply = await self.client.request(op, timeout=5.0, **req)
+            reply = await self.commands.request(op, timeout=30.0, **req)  # a redesign builds
         return {"ok": True, **{k: v for k, v in reply.items() if k not in ("id", "op", "ok")}}
 
     def runs(self) -> list[dict]:
@@ -359,19 +382,35 @@ def create_app(manager: RunManager, *, token: str | None = None, decimation: int
                 for text in await outbox.take():
                     await ws.send_text(text)
 
+        async def carry_out(msg, rid, received):
+            try:
+                reply = await hub.handle(msg)
+            except (MaglabError, ValueError) as exc:
+                reply = {"ok": False, "error": " ".join(str(exc).split())}
+            if isinstance(msg, dict) and msg.get("op") == "estop":
+                reply["server_rx"] = received
+            outbox.put(json.dumps({"type": "reply", "id": rid, **reply}, default=str),
+                       droppable=False)
+
         send_task = asyncio.create_task(sender())
+        tasks: set[asyncio.Task] = set()
         try:
             while True:
                 raw = await ws.receive_text()
-                rid = None
+                received = time.time()
                 try:
                     msg = json.loads(raw)
-                    rid = msg.get("id") if isinstance(msg, dict) else None
-                    reply = await hub.handle(msg)
-                except (MaglabError, ValueError) as exc:
-                    reply = {"ok": False, "error": " ".join(str(exc).split())}
-                await ws.send_text(json.dumps({"type": "reply", "id": rid, **reply},
-                                              default=str))
+                except ValueError as exc:
+                    msg = exc
+                rid = msg.get("id") if isinstance(msg, dict) else None
+                if isinstance(msg, Exception):
+                    outbox.put(json.dumps({"type": "reply", "id": None, "ok": False,
+                                           "error": f"not JSON: {msg}"}), droppable=False)
+                    continue
+                # each request on its own: the next one (an estop) is read at once
+                task = asyncio.create_task(carry_out(msg, rid, received))
+                tasks.add(task)
+                task.add_done_callback(tasks.discard)
         except WebSocketDisconnect:
             pass
         finally:
@@ -384,8 +423,7 @@ def create_app(manager: RunManager, *, token: str | None = None, decimation: int
         if attach_run is not None:
             asyncio.create_task(_attach_quietly())
         yield
-        if hub.client is not None:
-            await hub.client.close()
+        await hub._close_clients()
 
     async def _attach_quietly():
         with contextlib.suppress(ControlError):

@@ -10,7 +10,7 @@
   const S = {
     hello: null, run: null, launch: true, paused: false, windowS: 10,
     k: [], t: [], r: [], y: [], u: [], xhat: [],
-    estopAt: null, tripAt: null, dirty: false, frames: 0, samples: 0, status: "idle", trip: null, ended: null,
+    estop: null, draw: { n: 0, totalMs: 0, maxMs: 0 }, dirty: false, frames: 0, samples: 0, status: "idle", trip: null, ended: null,
     replies: [], events: [], runs: [], reqId: 0, connected: false,
   };
   window.maglab = S;
@@ -112,6 +112,14 @@
     } catch (e) { /* the server went away: the websocket reconnects */ }
   }
 
+  function stampTrip() {
+    const e = S.estop;
+    if (!e || e.tripPerf !== null) return;
+    e.tripPerf = performance.now(); e.tripWall = Date.now();
+    // the status line is set in this task; the next frame paints it
+    requestAnimationFrame(() => setTimeout(() => { e.shownPerf = performance.now(); }, 0));
+  }
+
   function onMessage(ev) {
     const f = JSON.parse(ev.data);
     switch (f.type) {
@@ -138,13 +146,16 @@
         break;
       case "event":
         S.events.push(f);
-        if (f.kind === "trip") { S.trip = f; S.tripAt = performance.now(); S.status = "tripped"; message("tripped: " + (f.reason || ""), "error"); }
+        if (f.kind === "trip") {
+          S.trip = f; S.status = "tripped"; message("tripped: " + (f.reason || ""), "error");
+          stampTrip();
+        }
         else if (f.kind === "tuning") message("applied at sample " + f.k + ": " + JSON.stringify(f.detail || {}), "info");
         else if (f.kind === "run-failed") { S.status = f.status || "failed"; message("the run ended before its loop answered: " + (f.detail || f.status), "error"); }
         break;
       case "end":
         S.ended = f.status; S.status = f.status;
-        if (f.trip && !S.trip) { S.trip = f.trip; S.tripAt = performance.now(); }
+        if (f.trip && !S.trip) { S.trip = f.trip; stampTrip(); }
         refreshRuns();
         break;
       case "runs":
@@ -152,6 +163,7 @@
         break;
       case "reply":
         S.replies.push(f);
+        if (S.estop && f.id === S.estop.id) { S.estop.reply = f; S.estop.replyPerf = performance.now(); }
         if (!f.ok) message("refused: " + f.error, "error");
         else if (f.k !== undefined) message("applied from sample " + f.k, "info");
         break;
@@ -206,7 +218,10 @@
       yaxis3: { domain: [0.19, 0.34], title: { text: "command" } },
       yaxis4: { domain: [0.0, 0.16], title: { text: "estimates" } },
     };
+    const t0 = performance.now();
     Plotly.react("scope", traces, layout, { responsive: true, displaylogo: false });
+    const ms = performance.now() - t0;
+    S.draw.n++; S.draw.totalMs += ms; S.draw.maxMs = Math.max(S.draw.maxMs, ms);
     S.frames++;
   }
 
@@ -217,7 +232,20 @@
     reference: $("reference-kind").value === "constant" ? ($("reference-value").value + "mm") : $("reference-kind").value,
   });
   $("stop").onclick = () => send("stop");
-  $("estop").onclick = () => { S.estopAt = performance.now(); send("estop"); };
+  // The emergency stop acts on the press (pointerdown), not on the release, and on click for
+  // the keyboard (Enter, Space); one request per press. S.estop keeps the page's stamps:
+  // eventPerf (the input event's time), handlerPerf/handlerWall (its handler ran: the page's
+  // clock and Date.now(), the wall clock the servers' time.time() stamps compare with),
+  // tripPerf/tripWall (the trip arrived), shownPerf (the frame that painted it).
+  function emergencyStop(ev) {
+    const now = performance.now();
+    if (S.estop && now - S.estop.handlerPerf < 500) return;
+    S.estop = { eventPerf: ev.timeStamp, handlerPerf: now, handlerWall: Date.now(), id: null,
+      reply: null, replyPerf: null, tripPerf: null, tripWall: null, shownPerf: null };
+    S.estop.id = send("estop");
+  }
+  $("estop").addEventListener("pointerdown", emergencyStop);
+  $("estop").addEventListener("click", emergencyStop);
   $("apply-reference").onclick = () => {
     const kind = $("reference-kind").value;
     if (kind === "constant") {
