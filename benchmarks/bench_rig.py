@@ -2,6 +2,7 @@
 CPU hog on the other core (issue 15, "Speed").
 
     PYTHONPATH=src .venv/bin/python benchmarks/bench_rig.py [--duration 60] [--designs lqi,mpc]
+    PYTHONPATH=src .venv/bin/python benchmarks/bench_rig.py --page [--duration 60]
 
 For each design (LQI + KF, MPC + KF) and each condition (quiet; a busy-loop process pinned to
 the core the loop does not use) the script starts ``maglab rig virtual inteco-rig`` as a
@@ -18,12 +19,20 @@ elapsed)`` (relative, GC on, no priority) with the same rig I/O and the same com
 Targets (issue 15): misses < 0.1 %, p99 wake-up < 100 us, compute < 20 us (LQI + KF) and
 < 200 us (MPC + KF). On a shared virtual machine the hypervisor's steal (whole-core stalls of
 ~100 ms, measured with a bare SCHED_FIFO sleep loop, printed first) dominates the misses.
+
+``--page`` (issue 17, "the loop never waits for the page"): for each design, the same run
+without and then with the live page open: its server (``python -m maglab.ui --attach``, a
+process of its own) and a real headless Chromium (Debian's, driven by Playwright from another
+process) streaming at the page's frame rate; prints the loop's figures for both and what the
+page drew (frames/s, samples received, Plotly's draw time).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
+import shutil
 import subprocess
 import sys
 import time
@@ -67,11 +76,11 @@ def _other_cpu() -> int | None:
     return cpus[0] if len(cpus) > 1 else None
 
 
-def ours(plant, design: str, duration: float) -> dict:
+def ours(plant, design: str, duration: float, **run_options) -> dict:
     with VirtualRigProcess("inteco-rig") as vr:
         run = run_on_rig(vr.url, plant=plant, controller=design, estimator="kf",
                          reference="10mm", duration=duration, watchdog=500,
-                         safety={"max_misses": 10**9})
+                         safety={"max_misses": 10**9}, **run_options)
     t = run.timing
     return {"status": run.status, "trip": run.trip and run.trip["reason"],
             "samples": t["samples"], "misses": t["misses"],
@@ -149,6 +158,71 @@ def peer_loop(plant, design: str, duration: float, *, naive: bool, compute: bool
             "compute_p50": float(np.percentile(comp[:n], 50) * 1e6)}
 
 
+BROWSE = """
+import json, sys
+sys.path.insert(0, sys.argv[3])
+from browserhelpers import browser_page
+with browser_page() as page:
+    page.goto(sys.argv[1])
+    page.wait_for_function("window.maglab && window.maglab.connected", timeout=120_000)
+    print("ready", flush=True)
+    page.wait_for_function("window.maglab.ended !== null", timeout=float(sys.argv[2]) * 1e3,
+                           polling=500)
+    print(json.dumps(page.evaluate("({frames: maglab.frames, samples: maglab.samples, "
+                                   "draw: maglab.draw})")), flush=True)
+"""
+
+
+def page_comparison(plant, designs: list[str], duration: float) -> None:
+    """The loop's figures without and with the live page open and streaming (same run)."""
+    import tempfile
+
+    if shutil.which("chromium") is None:
+        print("--page: Debian's chromium is not installed (apt-get install chromium)")
+        return
+    tests = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "tests")
+    folder = tempfile.mkdtemp(prefix="bench-rig-page-")  # the attached run's (no files)
+    for design in designs:
+        r = ours(plant, design, duration)
+        print(f"[page closed] {design}+kf {duration:g} s: {_line(r)}", flush=True)
+        procs: list[subprocess.Popen] = []
+
+        def open_page(state, server, procs=procs):
+            ui = subprocess.Popen([sys.executable, "-m", "maglab.ui", "--attach",
+                                   server.address, "--folder", folder],
+                                  stdout=subprocess.PIPE, text=True)
+            procs.append(ui)
+            url = ui.stdout.readline().strip()
+            browser = subprocess.Popen([sys.executable, "-c", BROWSE, url,
+                                        str(duration + 120), tests],
+                                       stdout=subprocess.PIPE, text=True)
+            procs.append(browser)
+            if browser.stdout.readline().strip() != "ready":
+                raise RuntimeError("--page: the page did not load")
+
+        try:
+            r = ours(plant, design, duration, control="127.0.0.1:0", on_ready=open_page)
+            seen = json.loads(procs[1].stdout.readline() or "{}") if len(procs) > 1 else {}
+        finally:
+            for proc in reversed(procs):
+                proc.terminate()
+                proc.wait(20)
+        draw = seen.get("draw") or {}
+        print(f"[page open]   {design}+kf {duration:g} s: {_line(r)}; the page drew "
+              f"{seen.get('frames', 0) / duration:.1f} frames/s, received "
+              f"{seen.get('samples', 0)} samples, Plotly draw mean "
+              f"{draw.get('totalMs', 0) / max(draw.get('n', 0), 1):.0f} ms, max "
+              f"{draw.get('maxMs', 0):.0f} ms", flush=True)
+    shutil.rmtree(folder, ignore_errors=True)
+
+
+def _line(r: dict) -> str:
+    return (f"status {r['status']} ({r['trip']}), samples {r['samples']}, misses {r['misses']} "
+            f"({r['miss_pct']:.3f} %), wake-up us p50/p99/max {_f(r['wake'], 'p50')}/"
+            f"{_f(r['wake'], 'p99')}/{_f(r['wake'], 'max')}, compute us p50/p99 "
+            f"{_f(r['compute'], 'p50')}/{_f(r['compute'], 'p99')}")
+
+
 def _f(d, key):
     v = d.get(key)
     return "-" if v is None else f"{v:.1f}"
@@ -159,9 +233,15 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=60.0)
     ap.add_argument("--designs", default="lqi,mpc")
     ap.add_argument("--peer-duration", type=float, default=20.0)
+    ap.add_argument("--page", action="store_true",
+                    help="the loop without and with the live page open in headless Chromium")
     args = ap.parse_args()
     plant = get_plant("inteco-rig")
     print(f"stall probe (bare SCHED_FIFO loop, 5 s): {stall_probe()}")
+    if args.page:
+        page_comparison(plant, args.designs.split(","), args.duration)
+        print(f"stall probe (bare SCHED_FIFO loop, 5 s): {stall_probe()}")
+        return
     for hog in (False, True):
         hog_proc = None
         other = _other_cpu()

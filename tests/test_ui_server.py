@@ -126,3 +126,42 @@ def test_websocket_needs_the_token_and_refuses_bad_requests(served):
             assert not reply["ok"] and "must be a number" in reply["error"]
 
     asyncio.run(talk())
+
+
+@pytest.mark.realtime
+def test_rig_run_ui_keeps_serving_the_ended_run_until_ctrl_c(tmp_path):
+    """``maglab rig run --ui``: after the run the page still serves it (its files, its
+    report) until Ctrl-C, which closes it; the exit status stays the run's."""
+    import signal
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "maglab", "rig", "run", "--rig", "virtual:inteco-rig",
+         "--duration", "1s", "--reference", "10mm", "--ui", "--json", "--out",
+         str(tmp_path / "run")], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        url = proc.stdout.readline().strip()
+        assert url.startswith("http://127.0.0.1:"), url
+        deadline = time.monotonic() + 120
+        while True:
+            runs = json.loads(_get(url + "api/state")[1])["runs"]
+            if runs and runs[0]["status"] != "running" and "lqi-kf.mat" in runs[0]["files"]:
+                break
+            assert time.monotonic() < deadline and proc.poll() is None, runs
+            time.sleep(0.3)
+        assert runs[0]["status"] == "ok"
+        assert _get(url + "runs/run-1/lqi-kf.mat")[1][:6] == b"MATLAB"
+        status, report = _get(url + "runs/run-1/report")
+        assert status == 200 and b"<html" in report.lower()
+        assert proc.poll() is None  # the run is over, the page goes on
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0 and json.loads(out)["status"] == "ok"
+    assert "keeps serving this run" in err and "page closed" in err
+    with pytest.raises(OSError):
+        _get(url)

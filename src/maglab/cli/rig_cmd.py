@@ -176,6 +176,10 @@ def register(app: typer.Typer, console) -> None:
         ui_host: Annotated[str, typer.Option(
             "--host", help="Address of the page; beyond loopback a token is required.")
         ] = "127.0.0.1",
+        ui_linger: Annotated[str | None, typer.Option(
+            "--ui-linger", help="With --ui: how long the page keeps serving the run after it "
+                                "ends (its files, its report), e.g. 10min; 0: it closes with "
+                                "the run. Default: until Ctrl-C.")] = None,
     ) -> None:
         """Run a design on a rig in real time (absolute deadlines, safety, recording)."""
         from maglab.rig.runner import run_on_rig
@@ -183,8 +187,9 @@ def register(app: typer.Typer, console) -> None:
         preset = plant or (rig_url[len("virtual:"):] if rig_url.startswith("virtual:")
                            else "inteco-rig")
         model = load_plant(preset if plant_file is None else None, plant_file=plant_file)
+        linger = _linger_seconds(ui_linger) if ui else 0.0
 
-        page = {"process": None}
+        page = {"process": None, "url": None}
         if ui:
             import tempfile
 
@@ -197,6 +202,7 @@ def register(app: typer.Typer, console) -> None:
             if ui and server is not None:
                 page["process"], url = _start_page(server.address, out, ui_host, ui_port,
                                                    f"{controller} + {estimator}")
+                page["url"] = url
                 print(url, flush=True)
             if server is not None:  # on stderr with --json: stdout stays one JSON document
                 print(f"control endpoint on {server.address}", flush=True,
@@ -209,14 +215,16 @@ def register(app: typer.Typer, console) -> None:
                              liftoff=liftoff, out=out, control=control,
                              position=length(at, name="--at") if at else None,
                              on_ready=ready, watchdog=watchdog)
-        finally:
-            if page["process"] is not None:
-                page["process"].terminate()
-                page["process"].wait(10)
+        except BaseException:
+            _close_page(page["process"])
+            raise
         if as_json:
-            print(dump_json(_payload(run)))
+            print(dump_json(_payload(run)), flush=True)
         else:
             _print_run(console, run)
+        if page["process"] is not None:
+            _linger(page["process"], page["url"], linger,
+                    out=sys.stderr if as_json else sys.stdout)
         raise typer.Exit(run.exit_code)
 
     @rig.command("tune")
@@ -319,14 +327,61 @@ def register(app: typer.Typer, console) -> None:
         raise typer.Exit(run.exit_code)
 
 
+def _linger_seconds(text: str | None) -> float:
+    """``--ui-linger``: None -> until Ctrl-C (inf), ``0`` -> none, else a duration [s]."""
+    if text is None:
+        return float("inf")
+    value = parse_quantity(text, "time", name="--ui-linger")
+    if not value >= 0:
+        raise ParameterError(f"--ui-linger must be >= 0 (a duration such as 10min), got {text!r}")
+    return float(value)
+
+
+def _linger(proc, url: str, seconds: float, *, out) -> None:
+    """Keep the page serving the ended run for ``seconds`` (inf: until Ctrl-C or SIGTERM),
+    saying so, then close it. Ends early if the page's process does."""
+    import subprocess
+
+    if seconds > 0 and proc.poll() is None:
+        until = "Ctrl-C to close it" if seconds == float("inf") else \
+            f"for {seconds:g} s (Ctrl-C closes it sooner)"
+        print(f"the page keeps serving this run, its files and its report at {url}: {until}",
+              file=out, flush=True)
+        old = signal.signal(signal.SIGTERM, signal.default_int_handler)
+        try:
+            proc.wait(None if seconds == float("inf") else seconds)
+        except (KeyboardInterrupt, subprocess.TimeoutExpired):
+            pass
+        finally:
+            signal.signal(signal.SIGTERM, old)
+    _close_page(proc)
+    print("page closed", file=out, flush=True)
+
+
+def _close_page(proc) -> None:
+    import subprocess
+
+    if proc is None or proc.poll() is not None:
+        return
+    proc.terminate()
+    try:
+        proc.wait(10)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+
+
 def _start_page(control: str, folder, host: str, port: int, label: str):
     """``python -m maglab.ui --attach CONTROL`` in its own process (the loop's process never
-    serves the page); returns it and the page's URL (its first line)."""
+    serves the page) and session (a Ctrl-C in the terminal stops the run, not the page: the
+    page then keeps serving the run, see :func:`_linger`; it ends with this process);
+    returns it and the page's URL (its first line)."""
     import subprocess
 
     proc = subprocess.Popen([sys.executable, "-m", "maglab.ui", "--attach", control,
                              "--folder", str(folder), "--host", host, "--port", str(port),
-                             "--label", label], stdout=subprocess.PIPE, text=True)
+                             "--label", label], stdout=subprocess.PIPE, text=True,
+                            start_new_session=True)
     url = (proc.stdout.readline() or "").strip()
     if not url.startswith("http"):
         proc.kill()

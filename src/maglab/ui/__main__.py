@@ -1,13 +1,31 @@
 """``python -m maglab.ui --attach HOST:PORT --folder DIR [--host H] [--port P]``: serve the
 page for one run that is already going (what ``maglab rig run --ui`` starts, in a process of
-its own beside the loop's). Prints the page's URL as its first line."""
+its own beside the loop's). Prints the page's URL as its first line. It keeps serving after
+the run has ended (its files, its report) until it is terminated, or its parent process (the
+``rig run``) is gone."""
 
 from __future__ import annotations
 
 import argparse
+import os
+import signal
 import sys
+import threading
+import time
 
 from maglab.errors import MaglabError
+
+
+def _end_with_parent() -> None:
+    """SIGTERM to this process (uvicorn's orderly shutdown) once its parent has gone."""
+    parent = os.getppid()
+
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(1.0)
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    threading.Thread(target=watch, name="maglab-ui-parent", daemon=True).start()
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -20,6 +38,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     from maglab.ui import RunManager, serve
 
+    _end_with_parent()
     try:
         manager = RunManager(args.folder)
         info = manager.attach(args.attach, args.folder,
