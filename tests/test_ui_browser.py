@@ -10,6 +10,7 @@ run's own recording (its JSON sidecar) for the tuning change and the trip.
 import json
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -45,6 +46,12 @@ def _reply(page, rid, timeout=20.0):
     page.wait_for_function(f"window.maglab.replies.some(r => r.id === {rid})",
                            timeout=timeout * 1000)
     return page.evaluate(f"window.maglab.replies.find(r => r.id === {rid})")
+
+
+def press(page, selector: str) -> None:
+    """A press of the mouse on the element's centre, sent at once."""
+    box = page.locator(selector).bounding_box()
+    page.mouse.click(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
 
 
 def estop_hops(estop: dict, trip: dict) -> dict:
@@ -103,8 +110,18 @@ def test_scope_tuning_refusal_screenshot_and_emergency_stop(ui, tmp_path):
         shot = tmp_path / "scope.png"
         page.screenshot(path=str(shot))
         assert non_blank(shot)
+        # how long a press waits for the page's main thread while it streams (the e-stop's
+        # first hop): presses on the status line at times unrelated to the page's frames (the
+        # mouse directly, not page.click, which waits for an animation frame), timed from the
+        # input event to its handler
+        page.evaluate("window.probe = []; document.getElementById('status').addEventListener("
+                      "'pointerdown', (e) => window.probe.push(performance.now() - e.timeStamp))")
+        for pause in (0.05, 0.13, 0.29, 0.07, 0.41, 0.19, 0.11, 0.23):
+            press(page, "#status")
+            time.sleep(pause)
+        probe = sorted(page.evaluate("window.probe"))
         # the emergency stop: the run trips with reason operator
-        page.click("#estop")
+        press(page, "#estop")
         page.wait_for_function("window.maglab.estop && window.maglab.estop.shownPerf !== null"
                                " && window.maglab.estop.reply !== null", timeout=20000)
         estop = page.evaluate("window.maglab.estop")
@@ -118,7 +135,8 @@ def test_scope_tuning_refusal_screenshot_and_emergency_stop(ui, tmp_path):
         print("emergency stop, ms (wall clock: time.time() / Date.now()): "
               + ", ".join(f"{k} {v:.1f}" for k, v in hops.items())
               + f"; page draws {draw['n']}, mean {draw['totalMs'] / max(draw['n'], 1):.1f} ms, "
-              f"max {draw['maxMs']:.1f} ms")
+              f"max {draw['maxMs']:.1f} ms; {len(probe)} presses while streaming, input event "
+              f"-> handler median {probe[len(probe) // 2]:.1f} ms, max {probe[-1]:.1f} ms")
         page.wait_for_selector("#runs td.run-status:text('tripped')", timeout=20000)
         page.wait_for_selector("#runs a:text-matches('\\.mat$')", timeout=30000)
         links = page.eval_on_selector_all("#runs a", "els => els.map(e => e.textContent)")

@@ -102,10 +102,26 @@ class ControlServer(threading.Thread):
         self.clients: dict[int, _Client] = {}
         self._halt = threading.Event()
         self.events: deque = deque()  # appended by the loop: broadcast to every client
+        self._posted = 0  # events the loop posted / the server has written (post_event)
+        self._written = 0
+        self._written_cv = threading.Condition()
         self.pending: list = []  # (client, request, Change) waiting for the loop
         self.built: deque = deque()  # (client, request, Change | exception) from the builder
         self._builder = ThreadPoolExecutor(max_workers=1, thread_name_prefix="maglab-build")
         state.notify = self.wake
+
+    def post_event(self, event: dict, *, wait: float = 0.0) -> None:
+        """Broadcast ``event`` (called by the loop) and wake the server; with ``wait`` [s],
+        block until the server has handed it to the sockets (the trip, at the loop's end: a
+        loop thread that goes on holding the interpreter would otherwise delay it)."""
+        with self._written_cv:
+            self._posted += 1
+            n = self._posted
+        self.events.append(event)
+        self.wake()
+        if wait > 0:
+            with self._written_cv:
+                self._written_cv.wait_for(lambda: self._written >= n, timeout=wait)
 
     def wake(self) -> None:
         """Wake the server thread now (called by the loop after a change or a trip)."""
@@ -365,10 +381,17 @@ class ControlServer(threading.Thread):
         self.pending = keep
 
     def _broadcast_events(self) -> None:
+        n = 0
         while self.events:
             ev = self.events.popleft()
+            n += 1
             for c in list(self.clients.values()):
                 self._send(c, ev)
+        if n:
+            self._write_all()
+            with self._written_cv:
+                self._written += n
+                self._written_cv.notify_all()
 
     def _telemetry(self) -> None:
         ring = self.state.ring

@@ -350,8 +350,8 @@ def run_loop(rig, plant, stepper, reference, *, duration: float, out_dir=None,
                 change.result.update(k=k, t=k * Ts)
                 change.done.set()
                 if server is not None:
-                    server.events.append({"op": "event", "kind": "tuning", "k": k,
-                                          "t": k * Ts, "detail": change.detail})
+                    server.post_event({"op": "event", "kind": "tuning", "k": k, "t": k * Ts,
+                                       "detail": change.detail})
                 state.notify()
             r = refs[k] if r_override is None else r_override
             ok = rig.read(max(deadline + int(budget * 1e9) - time.monotonic_ns(), 0) * 1e-9)
@@ -415,8 +415,7 @@ def run_loop(rig, plant, stepper, reference, *, duration: float, out_dir=None,
             state.misses = misses
     finally:
         if server is not None and trip is not None:  # told at once, before the rig's stop
-            server.events.append({"op": "event", "kind": "trip", **trip})
-            state.notify()
+            server.post_event({"op": "event", "kind": "trip", **trip}, wait=0.1)
         if rt is not None:
             leave_realtime(rt)
         try:

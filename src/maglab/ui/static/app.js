@@ -14,6 +14,7 @@
     replies: [], events: [], runs: [], reqId: 0, connected: false,
   };
   window.maglab = S;
+  let nextDraw = 0;  // the earliest time of the next chart draw (see draw)
   const $ = (id) => document.getElementById(id);
   let ws = null;
 
@@ -116,7 +117,8 @@
     const e = S.estop;
     if (!e || e.tripPerf !== null) return;
     e.tripPerf = performance.now(); e.tripWall = Date.now();
-    // the status line is set in this task; the next frame paints it
+    // the status line is set in this task; the next frame paints it, before any draw
+    nextDraw = Math.max(nextDraw, e.tripPerf + 100);
     requestAnimationFrame(() => setTimeout(() => { e.shownPerf = performance.now(); }, 0));
   }
 
@@ -183,11 +185,15 @@
     return rows.map((row) => (row && row[j] !== undefined && row[j] !== null) ? row[j] * scale : null);
   }
 
-  let lastDraw = 0;
+  // At most 30 frames/s, and at most half of the page's main thread: a draw (Plotly.react) is
+  // one task the browser cannot interrupt, so an input (the emergency stop's press) or a
+  // message (the trip) waits for the one in progress; after a draw of D ms the next one
+  // waits at least D ms, and none starts while an input is pending.
+  const scheduling = navigator.scheduling;
   function draw(now) {
     requestAnimationFrame(draw);
-    if (!S.dirty || S.paused || now - lastDraw < 1000 / 30) return;  // at most 30 frames/s
-    lastDraw = now;
+    if (!S.dirty || S.paused || now < nextDraw) return;
+    if (scheduling && scheduling.isInputPending && scheduling.isInputPending()) return;
     S.dirty = false;
     // only the samples of the time window are drawn (the page keeps 60 s for the zoom)
     const tEnd = S.t.length ? S.t[S.t.length - 1] : 0;
@@ -220,7 +226,9 @@
     };
     const t0 = performance.now();
     Plotly.react("scope", traces, layout, { responsive: true, displaylogo: false });
-    const ms = performance.now() - t0;
+    const end = performance.now();
+    const ms = end - t0;
+    nextDraw = t0 + Math.max(1000 / 30, 2 * ms) - 2;  // (rAF's jitter)
     S.draw.n++; S.draw.totalMs += ms; S.draw.maxMs = Math.max(S.draw.maxMs, ms);
     S.frames++;
   }
