@@ -224,6 +224,9 @@
       yaxis3: { domain: [0.19, 0.34], title: { text: "command" } },
       yaxis4: { domain: [0.0, 0.16], title: { text: "estimates" } },
     };
+    // tick labels are not measured against the plot's edges: that measuring (a layout of the
+    // page per label) was 40 % of each draw in a headless Chromium profile
+    for (const ax of ["xaxis", "yaxis", "yaxis2", "yaxis3", "yaxis4"]) layout[ax].ticklabeloverflow = "allow";
     const t0 = performance.now();
     Plotly.react("scope", traces, layout, { responsive: true, displaylogo: false });
     const end = performance.now();
