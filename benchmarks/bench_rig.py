@@ -208,8 +208,9 @@ def page_comparison(plant, designs: list[str], duration: float) -> None:
                 proc.terminate()
                 proc.wait(20)
         draw = seen.get("draw") or {}
+        ran = max((r["samples"] + r["misses"]) * 1e-3, 1e-3)  # [s] at 1 ms (a trip ends it)
         print(f"[page open]   {design}+kf {duration:g} s: {_line(r)}; the page drew "
-              f"{seen.get('frames', 0) / duration:.1f} frames/s, received "
+              f"{seen.get('frames', 0) / ran:.1f} frames/s, received "
               f"{seen.get('samples', 0)} samples, Plotly draw mean "
               f"{draw.get('totalMs', 0) / max(draw.get('n', 0), 1):.0f} ms, max "
               f"{draw.get('maxMs', 0):.0f} ms", flush=True)
