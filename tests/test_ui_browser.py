@@ -54,27 +54,6 @@ def press(page, selector: str) -> None:
     page.mouse.click(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
 
 
-def estop_hops(estop: dict, trip: dict) -> dict:
-    """Each hop of the emergency stop [ms], from the page's stamps (``window.maglab.estop``),
-    the servers' (the reply: ``server_rx``, ``request_wall``, ``wall``) and the trip event's
-    ``page_server_wall``; cross-process hops on the wall clock (CLOCK_REALTIME), hops within
-    the page on its own clock (``performance.now()``)."""
-    reply = estop["reply"]
-    queued = estop["handlerPerf"] - estop["eventPerf"]
-    click_wall = estop["handlerWall"] - queued
-    return {
-        "click -> handler": queued,
-        "handler -> page server": reply["server_rx"] * 1e3 - estop["handlerWall"],
-        "page server -> endpoint": (reply["request_wall"] - reply["server_rx"]) * 1e3,
-        "endpoint -> loop's safe value": (reply["wall"] - reply["request_wall"]) * 1e3,
-        "click -> safe value": reply["wall"] * 1e3 - click_wall,
-        "safe value -> trip at page server": (trip["page_server_wall"] - reply["wall"]) * 1e3,
-        "page server -> page": estop["tripWall"] - trip["page_server_wall"] * 1e3,
-        "page -> shown": estop["shownPerf"] - estop["tripPerf"],
-        "click -> shown": estop["shownPerf"] - estop["eventPerf"],
-    }
-
-
 def test_scope_tuning_refusal_screenshot_and_emergency_stop(ui, tmp_path):
     url, out = ui
     with browser_page() as page:
@@ -122,15 +101,15 @@ def test_scope_tuning_refusal_screenshot_and_emergency_stop(ui, tmp_path):
         probe = sorted(page.evaluate("window.probe"))
         # the emergency stop: the run trips with reason operator
         press(page, "#estop")
-        page.wait_for_function("window.maglab.estop && window.maglab.estop.shownPerf !== null"
-                               " && window.maglab.estop.reply !== null", timeout=20000)
+        page.wait_for_function("window.maglab.estop && window.maglab.estop.reply", timeout=20000)
         estop = page.evaluate("window.maglab.estop")
-        trip = page.evaluate("window.maglab.trip")
         assert estop["reply"]["ok"], estop["reply"]
+        page.wait_for_function("window.maglab.estopHops() !== null", timeout=20000)
+        trip = page.evaluate("window.maglab.trip")
         assert trip["reason"] == "operator" and trip["k"] == estop["reply"]["k"]
         page.wait_for_function("window.maglab.ended !== null", timeout=20000)
         assert page.evaluate("window.maglab.ended") == "tripped"
-        hops = estop_hops(estop, trip)
+        hops = page.evaluate("window.maglab.estopHops()")
         draw = page.evaluate("window.maglab.draw")
         print("emergency stop, ms (wall clock: time.time() / Date.now()): "
               + ", ".join(f"{k} {v:.1f}" for k, v in hops.items())

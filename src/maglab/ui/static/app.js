@@ -113,6 +113,28 @@
     } catch (e) { /* the server went away: the websocket reconnects */ }
   }
 
+  // Each hop of the last emergency stop [ms]: from the page's stamps, the reply's (server_rx:
+  // the page server read it, request_wall: the endpoint did, wall: the loop commanded the
+  // safe value) and the trip event's page_server_wall; across processes on the wall clock
+  // (Date.now() here, time.time() there: CLOCK_REALTIME), inside the page on its own clock.
+  S.estopHops = function () {
+    const e = S.estop, t = S.trip;
+    if (!e || !e.reply || !e.reply.ok || !t || e.shownPerf === null) return null;
+    const r = e.reply, queued = e.handlerPerf - e.eventPerf;
+    const clickWall = e.handlerWall - queued;
+    return {
+      "click -> handler": queued,
+      "handler -> page server": r.server_rx * 1e3 - e.handlerWall,
+      "page server -> endpoint": (r.request_wall - r.server_rx) * 1e3,
+      "endpoint -> loop's safe value": (r.wall - r.request_wall) * 1e3,
+      "click -> safe value": r.wall * 1e3 - clickWall,
+      "safe value -> trip at page server": (t.page_server_wall - r.wall) * 1e3,
+      "page server -> page": e.tripWall - t.page_server_wall * 1e3,
+      "page -> shown": e.shownPerf - e.tripPerf,
+      "click -> shown": e.shownPerf - e.eventPerf,
+    };
+  };
+
   function stampTrip() {
     const e = S.estop;
     if (!e || e.tripPerf !== null) return;
