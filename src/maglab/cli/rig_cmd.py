@@ -187,6 +187,9 @@ def register(app: typer.Typer, console) -> None:
         preset = plant or (rig_url[len("virtual:"):] if rig_url.startswith("virtual:")
                            else "inteco-rig")
         model = load_plant(preset if plant_file is None else None, plant_file=plant_file)
+        if ui_linger is not None and not ui:
+            raise ParameterError("--ui-linger: only with --ui (how long the page stays after "
+                                 "the run)")
         linger = _linger_seconds(ui_linger) if ui else 0.0
 
         page = {"process": None, "url": None}

@@ -42,9 +42,11 @@ LIFTOFF_RAMP = 0.5
 @dataclass
 class RigRun:
     """What a run gave (``as_dict()`` is the ``maglab rig run --json`` payload). ``trip`` is
-    ``None`` unless a safety rule ended the run; an interrupted run says by what in ``stop``
-    (``{"reason": "SIGINT" | "SIGTERM" | "stop requested over the control endpoint", "t",
-    "k"}``)."""
+    ``None`` unless a safety rule (or the operator's emergency stop) ended the run, else
+    ``{"reason", "t", "k", "wall", "detail"}`` (``wall``: CLOCK_REALTIME [s] when the safe value
+    was commanded; an emergency stop adds ``request_wall``, when the endpoint read it); an
+    interrupted run says by what in ``stop`` (``{"reason": "SIGINT" | "SIGTERM" | "stop
+    requested over the control endpoint", "t", "k"}``)."""
 
     status: str
     trip: dict | None
