@@ -43,3 +43,23 @@ def test_events_overtake_telemetry_without_splitting_a_line():
     assert ks == list(range(400))  # all telemetry, in order
     trip = next(i for i, m in enumerate(lines) if m["op"] == "event")
     assert trip < 390  # the event did not wait for the queued telemetry
+
+
+def test_telemetry_is_encoded_only_while_the_loop_sleeps():
+    """The window after each deadline (TELEMETRY_WINDOW of the period) at or after any time;
+    any time before the loop has started."""
+    from types import SimpleNamespace
+
+    from maglab.rig.control import TELEMETRY_WINDOW
+
+    server = ControlServer.__new__(ControlServer)  # only the window's arithmetic
+    Ts, t0 = 1_000_000, 123_456_789
+    server.state = SimpleNamespace(t0_ns=None, period_ns=Ts, finished=False)
+    assert server._window(5)[0] == 5
+    server.state.t0_ns = t0
+    lo, hi = (int(f * Ts) for f in TELEMETRY_WINDOW)
+    for t in range(t0 - 3 * Ts, t0 + 5 * Ts, 37_111):
+        start, end = server._window(t)
+        assert t <= start < end and start - t < Ts
+        assert lo <= (start - t0) % Ts < hi and (end - t0) % Ts == hi
+        assert (end - start) <= hi - lo

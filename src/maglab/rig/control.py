@@ -37,6 +37,11 @@ __all__ = ["Change", "ControlServer", "parse_address", "PROTOCOL"]
 
 PROTOCOL = "maglab-control/1"
 _MAX_BACKLOG = 1 << 20  # bytes queued to one client before its telemetry is dropped
+#: The share of the loop's period, after each deadline, in which the server encodes telemetry
+#: (the loop has done its sample and sleeps): the server's Python never holds the interpreter
+#: when the loop wakes (its wake-up would wait for the interpreter's switch interval).
+TELEMETRY_WINDOW = (0.55, 0.9)
+TELEMETRY_EVERY_NS = 5_000_000  # one telemetry pass per 5 ms
 
 
 def parse_address(text: str, *, who: str = "--control") -> tuple[str, int]:
@@ -135,18 +140,25 @@ class ControlServer(threading.Thread):
         from maglab.rig.realtime import helper_thread_priority
 
         helper_thread_priority()
+        pass_at = 0
         while not self._halt.is_set():
-            for key, _ in self.sel.select(timeout=0.005):
+            now = time.monotonic_ns()
+            start, _ = self._window(max(now, pass_at))
+            for key, _ in self.sel.select(timeout=min(max(start - now, 0), 5_000_000) * 1e-9):
                 if key.fileobj is self.lsock:
                     self._accept()
                 elif key.fileobj is self._wake_r:
                     self._drain_wake()
                 else:
                     self._read(key.fileobj)
-            self._take_built()
+            self._take_built()  # requests, replies and events at once, whatever the phase
             self._answer_pending()
             self._broadcast_events()
-            self._telemetry()
+            now = time.monotonic_ns()
+            start, end = self._window(max(now, pass_at))
+            if start <= now:
+                self._telemetry(end)
+                pass_at = now + TELEMETRY_EVERY_NS
             self._write_all()
         self._broadcast_events()
         end = {"op": "end", "status": self.state.status, "trip": self.state.trip}
@@ -393,7 +405,21 @@ class ControlServer(threading.Thread):
                 self._written += n
                 self._written_cv.notify_all()
 
-    def _telemetry(self) -> None:
+    def _window(self, t: int) -> tuple[int, int]:
+        """The telemetry window at or after ``t`` [monotonic ns]: ``(start, end)``; any time
+        before the loop has started (``state.t0_ns``) or once it has finished."""
+        t0, Ts = getattr(self.state, "t0_ns", None), getattr(self.state, "period_ns", 0)
+        if t0 is None or not Ts or self.state.finished:
+            return t, t + TELEMETRY_EVERY_NS
+        lo, hi = int(TELEMETRY_WINDOW[0] * Ts), int(TELEMETRY_WINDOW[1] * Ts)
+        base = t - (t - t0) % Ts
+        if (t - t0) % Ts >= hi:
+            base += Ts
+        return max(t, base + lo), base + hi
+
+    def _telemetry(self, until: int) -> None:
+        """Encode the subscribers' new samples, stopping at ``until`` [monotonic ns] (the rest
+        waits for the next window)."""
         ring = self.state.ring
         head = ring.count
         for c in list(self.clients.values()):
@@ -406,11 +432,14 @@ class ControlServer(threading.Thread):
             if head <= c.cursor:
                 continue
             rows = ring.copy_range(c.cursor, head)
-            c.cursor = head
-            for row in rows:
+            for i, row in enumerate(rows):
                 if int(row[0]) % c.decimation == 0:
                     self._send(c, {"op": "telemetry", **self.state.telemetry(row),
                                    "dropped": c.dropped}, urgent=False)
+                    if time.monotonic_ns() >= until:
+                        c.cursor += i + 1
+                        return
+            c.cursor = head
 
 
 def _finite(obj):

@@ -96,6 +96,8 @@ class LoopState:
         self._build = build_controller
         self.mailbox: deque = deque()
         self.notify = _nothing  # the endpoint's wake-up: called after a change or a trip
+        self.t0_ns: int | None = None  # the loop's first deadline [monotonic ns], its period
+        self.period_ns = 0
         self.status = "running"
         self.finished = False
         self.trip = None
@@ -304,6 +306,7 @@ def run_loop(rig, plant, stepper, reference, *, duration: float, out_dir=None,
     first_z = None
     try:
         t0 = time.monotonic_ns() + 2 * Ts_ns
+        state.period_ns, state.t0_ns = Ts_ns, t0  # the endpoint works between the samples
         k = 0
         while k < steps:
             deadline = t0 + k * Ts_ns
