@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import socket
 import subprocess
 import sys
@@ -101,6 +102,7 @@ def main() -> None:
     finally:
         ui.send_signal(2)
         ui.wait(30)
+        shutil.rmtree(out, ignore_errors=True)
     print(f"emergency stop over {len(hops)} presses, ms (median / max):")
     for key in hops[0]:
         values = sorted(h[key] for h in hops)
