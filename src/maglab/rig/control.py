@@ -21,6 +21,7 @@ from __future__ import annotations
 import copy
 import json
 import math
+import os
 import selectors
 import socket
 import threading
@@ -140,6 +141,7 @@ class ControlServer(threading.Thread):
         from maglab.rig.realtime import helper_thread_priority
 
         helper_thread_priority()
+        _join_the_loops_cpu()
         pass_at = 0
         while not self._halt.is_set():
             now = time.monotonic_ns()
@@ -440,6 +442,19 @@ class ControlServer(threading.Thread):
                         c.cursor += i + 1
                         return
             c.cursor = head
+
+
+def _join_the_loops_cpu() -> None:
+    """Pin the calling (server) thread to the loop's CPU (``enter_realtime``'s default, the
+    last one allowed). On another core, a stall of that core (a shared VM stops whole cores
+    for ~100 ms) while this thread holds the interpreter would stop the loop on the
+    interpreter lock while the rig, on the loop's core, runs on: the ball drops. On the loop's
+    core a stall stops both (and the virtual rig, whose clock skips it), and at its lower
+    SCHED_FIFO priority this thread runs only while the loop sleeps."""
+    try:
+        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[-1]})
+    except (AttributeError, OSError):
+        pass
 
 
 def _finite(obj):
