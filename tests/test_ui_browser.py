@@ -48,6 +48,12 @@ def _reply(page, rid, timeout=20.0):
     return page.evaluate(f"window.maglab.replies.find(r => r.id === {rid})")
 
 
+def press(page, selector: str) -> None:
+    """A press of the mouse on the element's centre, sent at once."""
+    box = page.locator(selector).bounding_box()
+    page.mouse.click(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+
+
 def test_scope_tuning_refusal_screenshot_and_emergency_stop(ui, tmp_path):
     url, out = ui
     with browser_page() as page:
@@ -83,16 +89,33 @@ def test_scope_tuning_refusal_screenshot_and_emergency_stop(ui, tmp_path):
         shot = tmp_path / "scope.png"
         page.screenshot(path=str(shot))
         assert non_blank(shot)
+        # how long a press waits for the page's main thread while it streams (the e-stop's
+        # first hop): presses on the status line at times unrelated to the page's frames (the
+        # mouse directly, not page.click, which waits for an animation frame), timed from the
+        # input event to its handler
+        page.evaluate("window.probe = []; document.getElementById('status').addEventListener("
+                      "'pointerdown', (e) => window.probe.push(performance.now() - e.timeStamp))")
+        for pause in (0.05, 0.13, 0.29, 0.07, 0.41, 0.19, 0.11, 0.23):
+            press(page, "#status")
+            time.sleep(pause)
+        probe = sorted(page.evaluate("window.probe"))
         # the emergency stop: the run trips with reason operator
-        page.click("#estop")
-        page.wait_for_function("window.maglab.trip !== null", timeout=10000)
-        # from the button's handler to the loop's trip event shown in the page
-        latency_ms = page.evaluate("window.maglab.tripAt - window.maglab.estopAt")
+        press(page, "#estop")
+        page.wait_for_function("window.maglab.estop && window.maglab.estop.reply", timeout=20000)
+        estop = page.evaluate("window.maglab.estop")
+        assert estop["reply"]["ok"], estop["reply"]
+        page.wait_for_function("window.maglab.estopHops() !== null", timeout=20000)
         trip = page.evaluate("window.maglab.trip")
-        assert trip["reason"] == "operator"
+        assert trip["reason"] == "operator" and trip["k"] == estop["reply"]["k"]
         page.wait_for_function("window.maglab.ended !== null", timeout=20000)
         assert page.evaluate("window.maglab.ended") == "tripped"
-        print(f"emergency stop: click to trip shown in the page {latency_ms:.1f} ms")
+        hops = page.evaluate("window.maglab.estopHops()")
+        draw = page.evaluate("window.maglab.draw")
+        print("emergency stop, ms (wall clock: time.time() / Date.now()): "
+              + ", ".join(f"{k} {v:.1f}" for k, v in hops.items())
+              + f"; page draws {draw['n']}, mean {draw['totalMs'] / max(draw['n'], 1):.1f} ms, "
+              f"max {draw['maxMs']:.1f} ms; {len(probe)} presses while streaming, input event "
+              f"-> handler median {probe[len(probe) // 2]:.1f} ms, max {probe[-1]:.1f} ms")
         page.wait_for_selector("#runs td.run-status:text('tripped')", timeout=20000)
         page.wait_for_selector("#runs a:text-matches('\\.mat$')", timeout=30000)
         links = page.eval_on_selector_all("#runs a", "els => els.map(e => e.textContent)")
@@ -103,7 +126,11 @@ def test_scope_tuning_refusal_screenshot_and_emergency_stop(ui, tmp_path):
     change = [e for e in side["tuning"] if e.get("kind") == "controller"]
     assert change and change[0]["k"] == k_applied
     assert change[0]["gains"]["kp"] == pytest.approx(new_kp)
-    # the trip came within the 50 ms the issue asks, counted in the loop's own samples from
-    # the sample the stop request was applied at (the recording's trip.k)
-    assert side["trip"]["k"] > k_applied
-    time.sleep(0)
+    # the recording's trip is the one the page was told of: the sample the loop commanded
+    # the safe value at, after the tuning change, at its wall-clock time; the hops in order
+    # (1 ms: Date.now()'s resolution) and the whole within a bound no loaded machine reaches
+    # unless the stop was lost (the figures are printed above, not asserted)
+    rec = side["trip"]
+    assert rec["k"] == trip["k"] > k_applied and rec["wall"] == trip["wall"]
+    assert all(v >= -1.0 for v in hops.values()), hops
+    assert hops["click -> safe value"] < 10_000

@@ -9,6 +9,14 @@ MPC) on a builder thread of its own, so that the server keeps answering (a ``sto
 ``estop`` meanwhile is not delayed) and the loop only swaps the ready step in; telemetry is
 read from the recorder's ring buffer at the server's pace, decimated per subscriber; a
 subscriber that reads too slowly skips ahead (``dropped``) and its backlog is capped.
+
+The emergency stop has the shortest path: it is put at the head of the mailbox as soon as
+its line is read (ahead of any change waiting there), the loop commands the safe value at its
+next sample and wakes this thread (a socket pair in the selector, no polling interval) to
+send the reply and the trip event at once; replies and events are queued ahead of telemetry,
+and the sockets have ``TCP_NODELAY``. A named reference signal is sampled on a builder thread
+too, so the selector always reads the next request (an emergency stop behind a redesign is
+not kept waiting).
 """
 
 from __future__ import annotations
@@ -16,9 +24,11 @@ from __future__ import annotations
 import copy
 import json
 import math
+import os
 import selectors
 import socket
 import threading
+import time
 from collections import deque
 from dataclasses import dataclass, field
 
@@ -30,6 +40,11 @@ __all__ = ["Change", "ControlServer", "parse_address", "PROTOCOL"]
 
 PROTOCOL = "maglab-control/1"
 _MAX_BACKLOG = 1 << 20  # bytes queued to one client before its telemetry is dropped
+#: The share of the loop's period, after each deadline, in which the server encodes telemetry
+#: (the loop has done its sample and sleeps): the server's Python never holds the interpreter
+#: when the loop wakes (its wake-up would wait for the interpreter's switch interval).
+TELEMETRY_WINDOW = (0.55, 0.9)
+TELEMETRY_EVERY_NS = 5_000_000  # one telemetry pass per 5 ms
 
 
 def parse_address(text: str, *, who: str = "--control") -> tuple[str, int]:
@@ -59,7 +74,9 @@ class _Client:
     def __init__(self, sock) -> None:
         self.sock = sock
         self.inbuf = b""
-        self.out = bytearray()
+        self.out = bytearray()  # telemetry lines
+        self.urgent = bytearray()  # replies and events: sent ahead of the telemetry
+        self.cut = 0  # bytes left of a telemetry line the socket took only part of
         self.decimation = 0
         self.cursor = 0
         self.dropped = 0
@@ -85,40 +102,89 @@ class ControlServer(threading.Thread):
         self.address = f"{host_}:{port_}"
         self.sel = selectors.DefaultSelector()
         self.sel.register(self.lsock, selectors.EVENT_READ)
+        # the loop (and the builder) wake the selector through this pair: no polling delay
+        self._wake_r, self._wake_w = socket.socketpair()
+        self._wake_r.setblocking(False)
+        self._wake_w.setblocking(False)
+        self.sel.register(self._wake_r, selectors.EVENT_READ)
         self.clients: dict[int, _Client] = {}
         self._halt = threading.Event()
         self.events: deque = deque()  # appended by the loop: broadcast to every client
+        self._posted = 0  # events the loop posted / the server has written (post_event)
+        self._written = 0
+        self._written_cv = threading.Condition()
         self.pending: list = []  # (client, request, Change) waiting for the loop
         self.built: deque = deque()  # (client, request, Change | None, error) from builders
+        state.notify = self.wake
+
+    def post_event(self, event: dict, *, wait: float = 0.0) -> None:
+        """Broadcast ``event`` (called by the loop) and wake the server; with ``wait`` [s],
+        block until the server has handed it to the sockets (the trip, at the loop's end: a
+        loop thread that goes on holding the interpreter would otherwise delay it)."""
+        with self._written_cv:
+            self._posted += 1
+            n = self._posted
+        self.events.append(event)
+        self.wake()
+        if wait > 0:
+            with self._written_cv:
+                self._written_cv.wait_for(lambda: self._written >= n, timeout=wait)
+
+    def wake(self) -> None:
+        """Wake the server thread now (called by the loop after a change or a trip)."""
+        try:
+            self._wake_w.send(b"\0")
+        except (BlockingIOError, OSError):
+            pass  # already awake (the pair is full) or closing
 
     # ------------------------------------------------------------------ loop
     def run(self) -> None:
         from maglab.rig.realtime import helper_thread_priority
 
         helper_thread_priority()
+        _join_the_loops_cpu()
+        pass_at = 0
         while not self._halt.is_set():
-            for key, _ in self.sel.select(timeout=0.005):
+            now = time.monotonic_ns()
+            start, _ = self._window(max(now, pass_at))
+            for key, _ in self.sel.select(timeout=min(max(start - now, 0), 5_000_000) * 1e-9):
                 if key.fileobj is self.lsock:
                     self._accept()
+                elif key.fileobj is self._wake_r:
+                    self._drain_wake()
                 else:
                     self._read(key.fileobj)
-            self._take_built()
+            self._take_built()  # requests, replies and events at once, whatever the phase
             self._answer_pending()
             self._broadcast_events()
-            self._telemetry()
+            now = time.monotonic_ns()
+            start, end = self._window(max(now, pass_at))
+            if start <= now:
+                self._telemetry(end)
+                pass_at = now + TELEMETRY_EVERY_NS
             self._write_all()
         self._broadcast_events()
         end = {"op": "end", "status": self.state.status, "trip": self.state.trip}
         for c in list(self.clients.values()):
-            self._send(c, end)
+            self._send(c, end, urgent=False)  # the last line, after the telemetry
         self._write_all()
         for c in list(self.clients.values()):
             self._drop(c)
         self.lsock.close()
+        self._wake_r.close()
 
     def close(self) -> None:
         self._halt.set()
+        self.wake()
         self.join(timeout=2.0)
+        self._wake_w.close()
+
+    def _drain_wake(self) -> None:
+        try:
+            while self._wake_r.recv(4096):
+                pass
+        except (BlockingIOError, InterruptedError, OSError):
+            pass
 
     # --------------------------------------------------------------- sockets
     def _accept(self) -> None:
@@ -127,6 +193,8 @@ class ControlServer(threading.Thread):
         except BlockingIOError:
             return
         sock.setblocking(False)
+        if sock.family in (socket.AF_INET, socket.AF_INET6):  # small lines go out at once
+            sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         self.clients[sock.fileno()] = _Client(sock)
         self.sel.register(sock, selectors.EVENT_READ)
 
@@ -157,20 +225,40 @@ class ControlServer(threading.Thread):
             if line.strip():
                 self._request(c, line)
 
-    def _send(self, c: _Client, obj) -> None:
-        c.out += (json.dumps(_finite(obj), allow_nan=False) + "\n").encode()
+    def _send(self, c: _Client, obj, *, urgent: bool = True) -> None:
+        line = (json.dumps(_finite(obj), allow_nan=False) + "\n").encode()
+        (c.urgent if urgent else c.out).extend(line)
 
     def _write_all(self) -> None:
         for c in list(self.clients.values()):
-            if not c.out:
-                continue
             try:
-                n = c.sock.send(c.out)
-                del c.out[:n]
+                self._write(c)
             except (BlockingIOError, InterruptedError):
                 pass
             except OSError:
                 self._drop(c)
+
+    @staticmethod
+    def _write(c: _Client) -> None:
+        """Replies and events first, then telemetry; never two lines interleaved (a line the
+        socket took only part of is finished before anything else)."""
+        if c.cut:  # the rest of a telemetry line the last send cut
+            n = c.sock.send(c.out[:c.cut])
+            del c.out[:n]
+            c.cut -= n
+            if c.cut:
+                return
+        while c.urgent:
+            n = c.sock.send(c.urgent)
+            del c.urgent[:n]
+            if c.urgent:
+                return  # continued first next time
+        if c.out:
+            n = c.sock.send(c.out)
+            ends_line = n > 0 and c.out[n - 1] == 10
+            del c.out[:n]
+            if c.out and not ends_line:
+                c.cut = c.out.find(b"\n") + 1
 
     # -------------------------------------------------------------- requests
     def _request(self, c: _Client, line: bytes) -> None:
@@ -198,12 +286,18 @@ class ControlServer(threading.Thread):
             elif op == "unsubscribe":
                 c.decimation = 0
                 self._send(c, {**base, "ok": True})
-            elif op in ("set_gains", "load_controller", "redesign"):
+            elif op in ("set_gains", "load_controller", "redesign") or (
+                    op == "set_reference" and req.get("name") is not None):
+                # built (and prepared) on a builder thread; this thread goes on reading (an
+                # emergency stop is never queued behind a redesign or a compile)
                 threading.Thread(target=self._build, args=(c, base, op, req), daemon=True,
                                  name="maglab-rig-build").start()
             elif op in ("set_reference", "stop", "estop"):
                 change = self._change(op, req)
-                self.state.mailbox.append(change)
+                if op == "estop":  # ahead of every change waiting in the mailbox
+                    self.state.mailbox.appendleft(change)
+                else:
+                    self.state.mailbox.append(change)
                 self.pending.append((c, base, change))
             else:
                 raise ParameterError(f"unknown op {op!r}; allowed: hello, status, "
@@ -213,15 +307,20 @@ class ControlServer(threading.Thread):
             self._send(c, {**base, "ok": False, "error": " ".join(str(exc).split())})
 
     def _build(self, c: _Client, base: dict, op: str, req: dict) -> None:
-        """A builder thread: the new controller, prepared by the run's engine."""
+        """A builder thread: the new controller, prepared by the run's engine; off the
+        loop's core and at the ordinary policy (it inherits the server's pinning and
+        priority, and a build takes up to seconds of CPU)."""
+        _leave_the_loops_cpu()
         try:
             change = self._change(op, req)
-            change.value = self.state.prepare(change.value)
+            if change.kind == "controller":
+                change.value = self.state.prepare(change.value)
             self.built.append((c, base, change, None))
         except (MaglabError, ValueError, TypeError, KeyError, OSError) as exc:
             self.built.append((c, base, None, " ".join(str(exc).split())))
         except Exception as exc:  # noqa: BLE001 - a builder's bug is the request's error
             self.built.append((c, base, None, f"{type(exc).__name__}: {exc}"))
+        self.wake()
 
     def _take_built(self) -> None:
         while self.built:
@@ -238,8 +337,8 @@ class ControlServer(threading.Thread):
         st = self.state
         if op == "stop":
             return Change("stop", detail={"by": "control endpoint"})
-        if op == "estop":
-            return Change("estop", detail={"by": "operator"})
+        if op == "estop":  # request_wall: CLOCK_REALTIME [s] when its line was read
+            return Change("estop", detail={"by": "operator", "request_wall": time.time()})
         if op == "set_reference" and req.get("name") is not None:
             name = req.get("name")
             if not isinstance(name, str):
@@ -285,7 +384,7 @@ class ControlServer(threading.Thread):
             values.update({k: float(v) for k, v in gains.items()})
             ctrl.set_gains(values["kp"], values["ki"], values["kd"])
             return Change("controller", ctrl, detail={"gains": values})
-        # load_controller: built here, in the server thread; the loop only swaps it in
+        # load_controller: built here, on the worker; the loop only swaps it in
         ctrl, name = st.build_controller(path=req.get("path"), name=req.get("name"))
         return Change("controller", ctrl, detail={"controller": name})
 
@@ -305,12 +404,33 @@ class ControlServer(threading.Thread):
         self.pending = keep
 
     def _broadcast_events(self) -> None:
+        n = 0
         while self.events:
             ev = self.events.popleft()
+            n += 1
             for c in list(self.clients.values()):
                 self._send(c, ev)
+        if n:
+            self._write_all()
+            with self._written_cv:
+                self._written += n
+                self._written_cv.notify_all()
 
-    def _telemetry(self) -> None:
+    def _window(self, t: int) -> tuple[int, int]:
+        """The telemetry window at or after ``t`` [monotonic ns]: ``(start, end)``; any time
+        before the loop has started (``state.t0_ns``) or once it has finished."""
+        t0, Ts = getattr(self.state, "t0_ns", None), getattr(self.state, "period_ns", 0)
+        if t0 is None or not Ts or self.state.finished:
+            return t, t + TELEMETRY_EVERY_NS
+        lo, hi = int(TELEMETRY_WINDOW[0] * Ts), int(TELEMETRY_WINDOW[1] * Ts)
+        base = t - (t - t0) % Ts
+        if (t - t0) % Ts >= hi:
+            base += Ts
+        return max(t, base + lo), base + hi
+
+    def _telemetry(self, until: int) -> None:
+        """Encode the subscribers' new samples, stopping at ``until`` [monotonic ns] (the rest
+        waits for the next window)."""
         ring = self.state.ring
         head = ring.count
         for c in list(self.clients.values()):
@@ -323,11 +443,41 @@ class ControlServer(threading.Thread):
             if head <= c.cursor:
                 continue
             rows = ring.copy_range(c.cursor, head)
-            c.cursor = head
-            for row in rows:
+            for i, row in enumerate(rows):
                 if int(row[0]) % c.decimation == 0:
                     self._send(c, {"op": "telemetry", **self.state.telemetry(row),
-                                   "dropped": c.dropped})
+                                   "dropped": c.dropped}, urgent=False)
+                    if time.monotonic_ns() >= until:
+                        c.cursor += i + 1
+                        return
+            c.cursor = head
+
+
+def _join_the_loops_cpu() -> None:
+    """Pin the calling (server) thread to the loop's CPU (``enter_realtime``'s default, the
+    last one allowed). On another core, a stall of that core (a shared VM stops whole cores
+    for ~100 ms) while this thread holds the interpreter would stop the loop on the
+    interpreter lock while the rig, on the loop's core, runs on: the ball drops. On the loop's
+    core a stall stops both (and the virtual rig, whose clock skips it), and at its lower
+    SCHED_FIFO priority this thread runs only while the loop sleeps."""
+    try:
+        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[-1]})
+    except (AttributeError, OSError):
+        pass
+
+
+def _leave_the_loops_cpu() -> None:
+    """Undo :func:`_join_the_loops_cpu` and the helper priority for the calling (builder)
+    thread: every CPU, SCHED_OTHER."""
+    try:
+        os.sched_setaffinity(0, set(range(os.cpu_count() or 1)))
+    except (AttributeError, OSError, ValueError):
+        pass
+    try:
+        if os.sched_getscheduler(0) != os.SCHED_OTHER:
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    except (AttributeError, OSError):
+        pass
 
 
 def _finite(obj):

@@ -10,10 +10,11 @@
   const S = {
     hello: null, run: null, launch: true, paused: false, windowS: 10,
     k: [], t: [], r: [], y: [], u: [], xhat: [],
-    estopAt: null, tripAt: null, dirty: false, frames: 0, samples: 0, status: "idle", trip: null, ended: null,
+    estop: null, draw: { n: 0, totalMs: 0, maxMs: 0 }, dirty: false, frames: 0, samples: 0, status: "idle", trip: null, ended: null,
     replies: [], events: [], runs: [], reqId: 0, connected: false,
   };
   window.maglab = S;
+  let nextDraw = 0;  // the earliest time of the next chart draw (see draw)
   const $ = (id) => document.getElementById(id);
   let ws = null;
 
@@ -112,6 +113,37 @@
     } catch (e) { /* the server went away: the websocket reconnects */ }
   }
 
+  // Each hop of the last emergency stop [ms]: from the page's stamps, the reply's (server_rx:
+  // the page server read it, request_wall: the endpoint did, wall: the loop commanded the
+  // safe value) and the trip event's page_server_wall; across processes on the wall clock
+  // (Date.now() here, time.time() there: CLOCK_REALTIME), inside the page on its own clock.
+  S.estopHops = function () {
+    const e = S.estop, t = S.trip;
+    if (!e || !e.reply || !e.reply.ok || !t || e.shownPerf === null) return null;
+    const r = e.reply, queued = e.handlerPerf - e.eventPerf;
+    const clickWall = e.handlerWall - queued;
+    return {
+      "click -> handler": queued,
+      "handler -> page server": r.server_rx * 1e3 - e.handlerWall,
+      "page server -> endpoint": (r.request_wall - r.server_rx) * 1e3,
+      "endpoint -> loop's safe value": (r.wall - r.request_wall) * 1e3,
+      "click -> safe value": r.wall * 1e3 - clickWall,
+      "safe value -> trip at page server": (t.page_server_wall - r.wall) * 1e3,
+      "page server -> page": e.tripWall - t.page_server_wall * 1e3,
+      "page -> shown": e.shownPerf - e.tripPerf,
+      "click -> shown": e.shownPerf - e.eventPerf,
+    };
+  };
+
+  function stampTrip() {
+    const e = S.estop;
+    if (!e || e.tripPerf !== null) return;
+    e.tripPerf = performance.now(); e.tripWall = Date.now();
+    // the status line is set in this task; the next frame paints it, before any draw
+    nextDraw = Math.max(nextDraw, e.tripPerf + 100);
+    requestAnimationFrame(() => setTimeout(() => { e.shownPerf = performance.now(); }, 0));
+  }
+
   function onMessage(ev) {
     const f = JSON.parse(ev.data);
     switch (f.type) {
@@ -138,13 +170,16 @@
         break;
       case "event":
         S.events.push(f);
-        if (f.kind === "trip") { S.trip = f; S.tripAt = performance.now(); S.status = "tripped"; message("tripped: " + (f.reason || ""), "error"); }
+        if (f.kind === "trip") {
+          S.trip = f; S.status = "tripped"; message("tripped: " + (f.reason || ""), "error");
+          stampTrip();
+        }
         else if (f.kind === "tuning") message("applied at sample " + f.k + ": " + JSON.stringify(f.detail || {}), "info");
         else if (f.kind === "run-failed") { S.status = f.status || "failed"; message("the run ended before its loop answered: " + (f.detail || f.status), "error"); }
         break;
       case "end":
         S.ended = f.status; S.status = f.status;
-        if (f.trip && !S.trip) { S.trip = f.trip; S.tripAt = performance.now(); }
+        if (f.trip && !S.trip) { S.trip = f.trip; stampTrip(); }
         refreshRuns();
         break;
       case "runs":
@@ -152,6 +187,7 @@
         break;
       case "reply":
         S.replies.push(f);
+        if (S.estop && f.id === S.estop.id) { S.estop.reply = f; S.estop.replyPerf = performance.now(); }
         if (!f.ok) message("refused: " + f.error, "error");
         else if (f.k !== undefined) message("applied from sample " + f.k, "info");
         break;
@@ -171,11 +207,15 @@
     return rows.map((row) => (row && row[j] !== undefined && row[j] !== null) ? row[j] * scale : null);
   }
 
-  let lastDraw = 0;
+  // At most 30 frames/s, and at most half of the page's main thread: a draw (Plotly.react) is
+  // one task the browser cannot interrupt, so an input (the emergency stop's press) or a
+  // message (the trip) waits for the one in progress; after a draw of D ms the next one
+  // waits at least D ms, and none starts while an input is pending.
+  const scheduling = navigator.scheduling;
   function draw(now) {
     requestAnimationFrame(draw);
-    if (!S.dirty || S.paused || now - lastDraw < 1000 / 30) return;  // at most 30 frames/s
-    lastDraw = now;
+    if (!S.dirty || S.paused || now < nextDraw) return;
+    if (scheduling && scheduling.isInputPending && scheduling.isInputPending()) return;
     S.dirty = false;
     // only the samples of the time window are drawn (the page keeps 60 s for the zoom)
     const tEnd = S.t.length ? S.t[S.t.length - 1] : 0;
@@ -206,7 +246,15 @@
       yaxis3: { domain: [0.19, 0.34], title: { text: "command" } },
       yaxis4: { domain: [0.0, 0.16], title: { text: "estimates" } },
     };
+    // tick labels are not measured against the plot's edges: that measuring (a layout of the
+    // page per label) was 40 % of each draw in a headless Chromium profile
+    for (const ax of ["xaxis", "yaxis", "yaxis2", "yaxis3", "yaxis4"]) layout[ax].ticklabeloverflow = "allow";
+    const t0 = performance.now();
     Plotly.react("scope", traces, layout, { responsive: true, displaylogo: false });
+    const end = performance.now();
+    const ms = end - t0;
+    nextDraw = t0 + Math.max(1000 / 30, 2 * ms) - 2;  // (rAF's jitter)
+    S.draw.n++; S.draw.totalMs += ms; S.draw.maxMs = Math.max(S.draw.maxMs, ms);
     S.frames++;
   }
 
@@ -217,7 +265,20 @@
     reference: $("reference-kind").value === "constant" ? ($("reference-value").value + "mm") : $("reference-kind").value,
   });
   $("stop").onclick = () => send("stop");
-  $("estop").onclick = () => { S.estopAt = performance.now(); send("estop"); };
+  // The emergency stop acts on the press (pointerdown), not on the release, and on click for
+  // the keyboard (Enter, Space); one request per press. S.estop keeps the page's stamps:
+  // eventPerf (the input event's time), handlerPerf/handlerWall (its handler ran: the page's
+  // clock and Date.now(), the wall clock the servers' time.time() stamps compare with),
+  // tripPerf/tripWall (the trip arrived), shownPerf (the frame that painted it).
+  function emergencyStop(ev) {
+    const now = performance.now();
+    if (S.estop && now - S.estop.handlerPerf < 500) return;
+    S.estop = { eventPerf: ev.timeStamp, handlerPerf: now, handlerWall: Date.now(), id: null,
+      reply: null, replyPerf: null, tripPerf: null, tripWall: null, shownPerf: null };
+    S.estop.id = send("estop");
+  }
+  $("estop").addEventListener("pointerdown", emergencyStop);
+  $("estop").addEventListener("click", emergencyStop);
   $("apply-reference").onclick = () => {
     const kind = $("reference-kind").value;
     if (kind === "constant") {
