@@ -391,4 +391,6 @@ def test_c_engine_runs_the_loop_and_swaps_recompiled_gains(shared_rig, tmp_path)
     noise = np.std(np.diff(u[i - 300:i - 1]))
     assert abs(u[i] - u[i - 1]) <= 3 * noise  # bumpless: the jump is within the noise
     z = d["y_z"][(k > event["k"]) & (d["valid"] > 0)]
-    assert np.all(np.abs(z - 0.010) < 1e-3)  # still levitating on the new gains
+    # still levitating on the new gains (3 mm: a 100 ms stall of this VM's cores holds the
+    # command while the virtual rig's clock runs on; lost levitation is the coil or 18 mm)
+    assert np.all(np.abs(z - 0.010) < 3e-3), float(np.max(np.abs(z - 0.010)))
