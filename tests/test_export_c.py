@@ -10,11 +10,9 @@ conformance list and the standard designs of each preset, and the rig's own logs
 (``closed-loop/step/*.mat``: z, I1 and the reference at 1 ms, the liftoff from the platform
 included) for the designs that ran on the rig.
 
-Known limits: the sinusoidal RST in double (see ``_DOUBLE_RTOL``), and, recorded by an
-xfail (strict), float32 RST: its history realization computes S y by cancelling terms ~250x
-the result (coefficients ~2.6e3 on positions ~1e-3 m) and the A0 observer's double pole at
-0.9 amplifies that rounding ~100x, so float32 RST is 1e-3..1e-2 of the range off (double RST
-conforms, and runs at 36 us per step on a Cortex-M4: README).
+Known limit: the sinusoidal RST in double (see ``_DOUBLE_RTOL``). float32 RST conforms through
+the modal realization of the float32 export (``maglab.export.modal``); in the form's own
+coordinates it was 1.6e-3 (RST) and 0.59 (sinusoidal RST) of the range off (measured).
 """
 
 import json
@@ -85,7 +83,6 @@ def compiled_list(request, conformance_list, tmp_path_factory):
     return f32, {name: HostController(ex, lib) for name, ex in exports.items()}
 
 
-_F32_KNOWN = {"rst", "rst-sinusoidal"}
 #: double criterion per design: 1e-12, except the sinusoidal RST whose 17-state history
 #: realization has undamped internal modes (the disturbance model's poles on the unit circle)
 #: and cancels terms of ~9e3: there maglab's own Python step and the same form evaluated with
@@ -98,12 +95,8 @@ def test_every_design_of_the_conformance_list_is_exported(conformance_list):
 
 
 @pytest.mark.parametrize("name", NAMES)
-def test_conformance_list(name, conformance_list, compiled_list, request):
+def test_conformance_list(name, conformance_list, compiled_list):
     f32, hosts = compiled_list
-    if f32 and name in _F32_KNOWN:
-        request.applymarker(pytest.mark.xfail(strict=True, reason=(
-            "float32 RST: the history realization's cancellation (terms ~2.6e3) costs "
-            "1e-3..1e-2 of the command range")))
     ctrl, Y, R = conformance_list[name]
     up = python_commands(ctrl, None, Y, R)
     uc = hosts[name].run(Y, R)
@@ -171,15 +164,12 @@ def standard_runs(tmp_path_factory):
 
 
 @pytest.mark.parametrize("case", STANDARD, ids=["-".join(c) for c in STANDARD])
-def test_standard_designs_with_estimators(case, standard_runs, request):
+def test_standard_designs_with_estimators(case, standard_runs):
     ctrl, est, Y, R, (host_d, host_f) = standard_runs[case]
     up = python_commands(ctrl, est, Y, R)
     rel, span = _rel_error(host_d.run(Y, R), up, ctrl)
     assert rel <= 1e-12
-    err32 = np.max(np.abs(host_f.run(Y, R) - up)) / span
-    # float32 RST: the known limit of the module docstring (1e-3..1e-2 of the range; this
-    # AGH run sits near 1e-4: 5.9e-5 to 1.1e-4 depending on the Python step's rounding)
-    assert err32 <= (1e-2 if case[1] == "rst" else 1e-4)
+    assert np.max(np.abs(host_f.run(Y, R) - up)) <= 1e-4 * span
 
 
 def _cli(capsys, tmp_path, *args):

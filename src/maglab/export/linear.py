@@ -11,6 +11,11 @@ Controller (``w = [measurement; reference]``; the module docstring of
 
 Estimator: ``x_hat = Ae x_hat_prev + Be u_prev + Le y + ce``.
 
+In ``--float32`` a controller form without conditionally integrated states is written in its
+modal coordinates (:mod:`maglab.export.modal`: the same law, ``z+ = L z + B' (w - w0) + Bs'
+(u - v)``), which keeps a polynomial controller's undamped modes clear of its states'
+rounding; the double export keeps the form's own coordinates (and its bits).
+
 Every product is written out with its constant (exact zeros dropped) and summed in the order
 of :mod:`maglab.sim.compiled_loop` (constant first, then the matrices left to right), so the
 double export reproduces maglab's runtime to the last bits in practice.
@@ -22,6 +27,7 @@ import math
 
 import numpy as np
 
+from maglab.export.modal import modal_form
 from maglab.export.program import Coef, CProgram, combination
 from maglab.linear.forms import ControllerForm, EstimatorForm
 
@@ -64,22 +70,30 @@ def controller_stage(prog: CProgram, form: ControllerForm, measurement: list[str
     mats = {k: getattr(form, k) for k in ("Ac", "Bc", "Cc", "Dc", "Bs")}
     mats.update(matrices or {})
     Ac, Bc, Cc, Dc, Bs = (mats[k] for k in ("Ac", "Bc", "Cc", "Dc", "Bs"))
+    Fc, xc0 = form.Fc, form.xc0
     nc, nw, m = form.Ac.shape[0], form.Dc.shape[1], form.Dc.shape[0]
     if len(measurement) != nw - 1:
         raise ValueError(f"controller_stage: {len(measurement)} measurement entries for nw={nw}")
+    modal = modal_form(form) if s.is_float and matrices is None else None
+    if modal is not None:
+        Cc, Bs, Fc, xc0 = modal.Cc, modal.Bs, modal.Fc, modal.xc0
+        prog.notes += ["", "float32: the controller runs in the modal coordinates of its "
+                       "unsaturated dynamics", "(xc = V z; poles " + ", ".join(
+                           f"{p.real:.6g}{p.imag:+.3g}j" if p.imag else f"{p.real:.6g}"
+                           for p in modal.poles) + "): maglab.export.modal."]
     if nc:
         prog.fields.append(f"{T} xc[{nc}]")
-        prog.init += [f"c->xc[{i}] = {s.lit(form.xc0[i])};" for i in range(nc)]
+        prog.init += [f"c->xc[{i}] = {s.lit(xc0[i])};" for i in range(nc)]
     prog.step.append("/* controller: w - w0 (measurement entries, then the reference) */")
     sources = list(measurement) + ["reference"]
     for q in range(nw):
         prog.step.append(f"const {T} dw{q} = {sources[q]} - {s.lit(form.w0[q])};")
-    if np.any(form.Fc != 0.0) and nc:
+    if np.any(Fc != 0.0) and nc:
         prog.fields.append("unsigned char started")
         prog.init.append("c->started = 0u;")
         prog.step.append("if (!c->started) { /* xc = xc0 + Fc (w - w0): first sample only */")
         for i in range(nc):
-            terms = [(float(form.Fc[i, q]), f"dw{q}") for q in range(nw)]
+            terms = [(float(Fc[i, q]), f"dw{q}") for q in range(nw)]
             if any(t[0] != 0.0 for t in terms):
                 prog.step.append(f"    c->xc[{i}] = {combination(s, terms, f'c->xc[{i}]')};")
         prog.step += ["    c->started = 1u;", "}"]
@@ -96,6 +110,9 @@ def controller_stage(prog: CProgram, form: ControllerForm, measurement: list[str
             expr = f"(v{q} < {s.lit(lo)} ? {s.lit(lo)} : {expr})"
         prog.step.append(f"const {T} u{q} = {expr};")
     if not nc:
+        return
+    if modal is not None:
+        _modal_update(prog, modal, nw, m)
         return
     prog.step.append("/* xc+ = Ac xc + Bc (w - w0) + Bs (u - u0), conditional integration */")
     has_bs = any(_entry(Bs, i, q) != 0.0 for i in range(nc) for q in range(m))
@@ -125,6 +142,23 @@ def controller_stage(prog: CProgram, form: ControllerForm, measurement: list[str
         else:
             expr = combination(s, a_terms + b_terms + s_terms)
         prog.step.append(f"const {T} xc{i} = {expr};")
+    prog.step += [f"c->xc[{i}] = xc{i};" for i in range(nc)]
+
+
+def _modal_update(prog: CProgram, modal, nw: int, m: int) -> None:
+    """``z+ = L z + B' (w - w0) + Bs' (u - v)``: the clip's excess ``u - v`` is exactly zero
+    while nothing clips (:mod:`maglab.export.modal`)."""
+    s, T = prog.scalar, prog.scalar.name
+    nc = modal.L.shape[0]
+    prog.step.append("/* z+ = L z + B (w - w0) + Bs (u - v): modal, the clip's excess fed back */")
+    has_bs = bool(np.any(modal.Bs != 0.0))
+    if has_bs:
+        prog.step += [f"const {T} e{q} = u{q} - v{q};" for q in range(m)]
+    for i in range(nc):
+        terms = ([(float(modal.L[i, q]), f"c->xc[{q}]") for q in range(nc)]
+                 + [(float(modal.B[i, q]), f"dw{q}") for q in range(nw)]
+                 + ([(float(modal.Bs[i, q]), f"e{q}") for q in range(m)] if has_bs else []))
+        prog.step.append(f"const {T} xc{i} = {combination(s, terms)};")
     prog.step += [f"c->xc[{i}] = xc{i};" for i in range(nc)]
 
 
