@@ -279,7 +279,7 @@ def test_mpc_through_osqp_codegen(tmp_path):
     assert np.max(np.abs(host.run(Y, R) - up)) <= 1e-3 * float(np.max(ctrl.u_max - ctrl.u_min))
     from maglab.errors import DesignError
 
-    with pytest.raises(DesignError, match="float32 is refused"):
+    with pytest.raises(DesignError, match="float32 is refused: OSQP.*dual residual"):
         export_c(ctrl, est, prefix="mpc_f", float32=True)
 
 

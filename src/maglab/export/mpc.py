@@ -23,7 +23,16 @@ Limits, by OSQP's design: the generated workspace is one static ``OSQPSolver`` p
 (the only global state of an export, so one MPC instance per prefix), and it needs
 ``<math.h>`` (``sqrt`` in the factorization). The solver's iterates depend on rounding, so
 the commands agree with the Python runtime to the solver's tolerance, not to 1e-12 (tested).
-Double only: in float32 OSQP does not converge to the controller's tolerance on its QP.
+Double only: OSQP's float32 codegen (``use_float``) does not converge to the tolerance on the
+controller's QP. The dual residual ``P x + q + A'y`` is a cancellation of terms of ~1.4e3
+(median step of the inteco-rig MPC + KF run; up to 2.4e6), so float32 rounding alone puts a
+floor of ~1.6e-4 under it, above ``eps_abs = 1e-4``. Measured (600 samples, against the
+Python runtime): N = 100, Nc = 10: 577 of 600 solves end at ``max_iter`` (the LQ fallback,
+0.25 of the command range off); the best settings tried (``eps_abs`` 1e-3, ``max_iter`` 4000,
+the QP vectors from the scaled maps ``G v`` instead of the folded ``Wx``) still leave 117 at
+``max_iter`` and the solved ones 3.1e-4 of the range off; ``scaled_termination`` stops at
+worse points (4.8e-3 in double). N = 20: 76 of 600 unsolved, 1.2e-4 of the range (criterion
+1e-4), no setting tried below it. The refusal names this.
 """
 
 from __future__ import annotations
@@ -109,10 +118,12 @@ def mpc_stage(prog, ctrl, meas, *, prefix):
                           "internals changed; update maglab.export.mpc)")
     if prog.scalar.is_float:
         raise DesignError(
-            "C export of MPC: --float32 is refused: OSQP in single precision does not reach "
-            "the controller's eps_abs = 1e-4 on its QP (measured "
-            "on the inteco-rig MPC: every solve ends at max_iter and falls back to the LQ law); "
-            "export MPC in double"
+            "C export of MPC: --float32 is refused: OSQP's single-precision codegen cannot "
+            "reach the tolerance on this QP: its dual residual P x + q + A'y cancels terms "
+            "~1.4e3 (up to 2.4e6), so float32 rounding alone floors it near 1.6e-4 > eps_abs = "
+            "1e-4 (measured on the inteco-rig MPC + KF, N = 100: 577 of 600 solves end at "
+            "max_iter; N = 20: 76 of 600 unsolved, commands 1.2e-4 of the range off; with "
+            "eps_abs 1e-3 and 4000 iterations 3.1e-4 at best); export MPC in double"
         )
     s, T = prog.scalar, prog.scalar.name
     A, B = np.asarray(ctrl._A), np.asarray(ctrl._B)
