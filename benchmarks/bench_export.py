@@ -141,13 +141,20 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=200)
     ap.add_argument("--no-embedded", action="store_true")
     ap.add_argument("--mpc-steps", type=int, default=5,
-                    help="MPC steps on qemu (soft double: ~3 min of qemu per 5 steps)")
+                    help="MPC steps on qemu (soft double; N = 100: ~3 min of qemu per 5 steps)")
+    ap.add_argument("--mpc-horizons", default="100,20,10",
+                    help="MPC + KF horizons N for the embedded table (100: the rig's design, "
+                         "Nc = 10 for all)")
+    ap.add_argument("--only-mpc", action="store_true", help="the MPC rows of the table only")
     args = ap.parse_args()
     plant = get_plant("inteco-rig")
     lqi, kf = design_controller("lqi", plant), design_estimator("kf", plant)
-    Y, R = _record(plant, lqi, kf, 1000)
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
+        if args.only_mpc:
+            _embedded(plant, args, tmp, mpc_only=True)
+            return
+        Y, R = _record(plant, lqi, kf, 1000)
         t0 = time.perf_counter()
         ex = export_c(lqi, kf, prefix="lqi_kf")
         t1 = time.perf_counter()
@@ -175,52 +182,76 @@ def main() -> None:
               f"-> C/limit {ns_c / ns_hand:.2f}, Python/C {ns_py / ns_c:.0f}x")
         if args.no_embedded:
             return
-        rows = []
-        cases = [("PID", "pid-antiwindup", "none"), ("LQI + KF", "lqi", "kf"),
-                 ("compensator", "compensator", "none"), ("RST", "rst", "none"),
-                 ("MPC + KF", "mpc", "kf")]
-        for label, cname, ename in cases:
-            ctrl, est = design_controller(cname, plant), design_estimator(ename, plant)
-            Yc, Rc = _record(plant, ctrl, est, args.mpc_steps if cname == "mpc" else args.steps)
-            for target in ("avr", "cortex-m3", "cortex-m4"):
-                if missing_tools(target):
-                    rows.append((label, target, None, "tools missing"))
-                    continue
-                if cname == "mpc" and target == "avr":
-                    rows.append((label, target, None, "does not fit (2 KB RAM; OSQP workspace "
-                                 "of N=100: ~190 KB of data)"))
-                    continue
-                if cname == "mpc" and target == "cortex-m3":
-                    rows.append((label, target, None, "not run (soft double as on the M4, "
-                                 "slower: see cortex-m4)"))
-                    continue
-                f32 = cname != "mpc"  # float32 MPC does not conform (see the README)
-                ex = export_c(ctrl, est, prefix="ctl", float32=f32)
-                host = (compile_shared(ex, tmp / f"h-{cname}-{target}"))
-                from maglab.export.host import HostController
+        _embedded(plant, args, tmp)
 
-                uh = HostController(ex, host).run(Yc, Rc)
-                run = run_on_target(ex, Yc, Rc, target=target, work_dir=tmp / f"{cname}-{target}",
-                                    timeout=1200)
-                same = bool(np.array_equal(run.u, uh))
-                rows.append((label, target, run, f"{'float' if f32 else 'double'}, "
-                             f"{'bit-exact' if same else 'DIFFERS'} vs host"))
-        print()
-        print("| design | target | per step | us/step | fits 1 ms | fits 2 ms | flash / RAM [B] "
-              "| note |")
-        print("|---|---|---|---|---|---|---|---|")
-        for label, target, run, note in rows:
-            if run is None:
-                print(f"| {label} | {target} | - | - | - | - | - | {note} |")
+
+#: ATmega328P (Arduino Uno, the MagnetoShield's board) and two 72 MHz Cortex-M parts: the M3
+#: STM32F103RB, the M4F STM32F303RE (SRAM without the 16 KB CCM) [bytes]
+BOARDS = {"avr": ("ATmega328P", 32 * 1024, 2 * 1024),
+          "cortex-m3": ("STM32F103RB", 128 * 1024, 20 * 1024),
+          "cortex-m4": ("STM32F303RE", 512 * 1024, 64 * 1024)}
+
+
+def _fits(fp, target) -> str:
+    name, flash, ram = BOARDS[target]
+    need = fp.ram + fp.step_stack
+    if fp.flash <= flash and need <= ram:
+        return f"fits {name} ({fp.flash / 1024:.1f} KB flash, {need / 1024:.1f} KB RAM)"
+    what = []
+    if fp.flash > flash:
+        what.append(f"{fp.flash / 1024:.1f} KB flash needed of {flash // 1024}")
+    if need > ram:
+        what.append(f"{need / 1024:.1f} KB RAM needed of {ram // 1024}")
+    return f"does not fit {name}: {', '.join(what)}"
+
+
+def _embedded(plant, args, tmp: Path, *, mpc_only: bool = False) -> None:
+    from maglab.export.host import HostController
+    from maglab.export.targets import footprint
+
+    rows = []
+    cases = [] if mpc_only else [("PID", "pid-antiwindup", "none", {}),
+                                 ("LQI + KF", "lqi", "kf", {}),
+                                 ("compensator", "compensator", "none", {}),
+                                 ("RST", "rst", "none", {})]
+    for N in (int(v) for v in args.mpc_horizons.split(",") if v.strip()):
+        cases.append((f"MPC + KF (N = {N}, Nc = {min(N, 10)}, double)", "mpc", "kf",
+                      {} if N == 100 else {"horizon": N, "control_horizon": min(N, 10)}))
+    for label, cname, ename, opts in cases:
+        ctrl, est = design_controller(cname, plant, **opts), design_estimator(ename, plant)
+        Yc, Rc = _record(plant, ctrl, est, args.mpc_steps if cname == "mpc" else args.steps)
+        for target in ("avr", "cortex-m3", "cortex-m4"):
+            if missing_tools(target):
+                rows.append((label, target, None, "tools missing"))
                 continue
-            unit = "cycles" if run.counts == "cycles" else "instr."
-            clock = "16 MHz" if target == "avr" else "72 MHz"
-            ram = run.sizes["data"] + run.sizes["bss"]
-            print(f"| {label} | {target} | {run.per_step:.0f} {unit} | {run.us_per_step:.1f} "
-                  f"@ {clock} | {'yes' if run.us_per_step < 1000 else 'no'} | "
-                  f"{'yes' if run.us_per_step < 2000 else 'no'} | {run.sizes['text']} / {ram} | "
-                  f"{note} |")
-
+            f32 = cname != "mpc"  # float32 MPC is refused (maglab.export.mpc: measured why)
+            ex = export_c(ctrl, est, prefix="ctl", float32=f32)
+            fp = footprint(ex, target=target, work_dir=tmp / f"fp-{cname}-{target}")
+            size = f"{_fits(fp, target)}; export {fp.flash} B flash, {fp.ram} B static RAM"
+            if cname == "mpc" and target == "avr":
+                rows.append((label, target, None, "not run: avr-gcc's double is 32 bits and "
+                             f"float32 MPC is refused; sized with it: {size}"))
+                continue
+            uh = HostController(ex, compile_shared(ex, tmp / f"h-{cname}-{target}")).run(Yc, Rc)
+            run = run_on_target(ex, Yc, Rc, target=target, work_dir=tmp / f"{cname}-{target}",
+                                timeout=3600)
+            same = bool(np.array_equal(run.u, uh))
+            dev = float(np.max(np.abs(run.u - uh)))
+            rows.append((label, target, run, f"{'float' if f32 else 'double'}, "
+                         f"{'bit-exact' if same else f'max |u - u_host| = {dev:.2g}'} vs host "
+                         f"({len(Rc)} steps); {size}"))
+    print()
+    print("| design | target | per step | us/step | fits 1 ms | fits 2 ms | note |")
+    print("|---|---|---|---|---|---|---|")
+    for label, target, run, note in rows:
+        if run is None:
+            print(f"| {label} | {target} | - | - | - | - | {note} |")
+            continue
+        unit = "cycles" if run.counts == "cycles" else "instr."
+        clock = "16 MHz" if target == "avr" else "72 MHz"
+        print(f"| {label} | {target} | {run.per_step:.4g} {unit} | {run.us_per_step:.4g} "
+              f"@ {clock} | {'yes' if run.us_per_step < 1000 else 'no'} | "
+              f"{'yes' if run.us_per_step < 2000 else 'no'} | {note} |", flush=True)
 
 if __name__ == "__main__":
     main()

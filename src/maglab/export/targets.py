@@ -35,7 +35,8 @@ import numpy as np
 
 from maglab.errors import MaglabError, ParameterError
 
-__all__ = ["TARGETS", "Target", "TargetRun", "missing_tools", "run_on_target"]
+__all__ = ["TARGETS", "Footprint", "Target", "TargetRun", "footprint", "missing_tools",
+           "run_on_target"]
 
 
 @dataclass(frozen=True)
@@ -362,3 +363,61 @@ def run_on_target(export, Y, R, *, target: str, work_dir=None, timeout: float = 
         per_step, max_step = (counts[0] - counts[1]) * 40.0 / K, None
     return TargetRun(target=target, u=u, per_step=per_step, max_step=max_step, counts=t.counts,
                      us_per_step=per_step / t.clock_hz * 1e6, sizes=sizes, log=text[-4000:])
+
+
+@dataclass(frozen=True)
+class Footprint:
+    """The export's own memory on ``target`` (its object files, no harness, no libc/libm):
+    ``text``, ``data``, ``bss`` [bytes] as ``size`` reports them, ``flash = text + data``
+    (initialised data is stored in flash and copied), ``ram = data + bss`` (static), and
+    ``step_stack``: the largest stack frame of one of its functions (``-fstack-usage``; the
+    step's own frame holds the MPC's QP vectors). AVR: avr-gcc puts ``const`` tables in RAM
+    too (no ``PROGMEM`` in a portable export), so its ``data`` is RAM."""
+
+    target: str
+    text: int
+    data: int
+    bss: int
+    step_stack: int
+
+    @property
+    def flash(self) -> int:
+        return self.text + self.data
+
+    @property
+    def ram(self) -> int:
+        return self.data + self.bss
+
+
+def footprint(export, *, target: str, work_dir=None) -> Footprint:
+    """Compile ``export``'s sources for ``target`` (its flags, ``-ffunction-sections``) and
+    sum their sizes; nothing is linked or run."""
+    if target not in TARGETS:
+        raise ParameterError(f"unknown target {target!r}; allowed: {', '.join(TARGETS)}")
+    missing = [tool for tool in (TARGETS[target].compiler,) if shutil.which(tool) is None]
+    if missing:
+        raise MaglabError(f"target {target}: {missing[0]} not installed")
+    from maglab.export.host import build_flags
+
+    t = TARGETS[target]
+    work = Path(work_dir) if work_dir is not None else Path(tempfile.mkdtemp(prefix="maglab-f-"))
+    export.write(work)
+    flags = [f for f in build_flags(export) if f != "-O2"] + list(t.cflags)
+    incs = [f"-I{work}"] + [f"-I{work / d}" for d in export.include_dirs]
+    size_tool = "avr-size" if target == "avr" else "arm-none-eabi-size"
+    totals = {"text": 0, "data": 0, "bss": 0}
+    stack = 0
+    for i, src in enumerate(export.sources):
+        obj = work / f"fp{i}.o"
+        _run([t.compiler, *flags, *incs, *[f"-D{d}" for d in export.defines], "-fstack-usage",
+              "-ffunction-sections", "-fdata-sections", "-c", str(work / src), "-o", str(obj)],
+             timeout=300, what=f"{t.compiler} ({target})")
+        for k, v in _sizes(obj, size_tool).items():
+            totals[k] += v
+        su = obj.with_suffix(".su")
+        if su.exists():
+            for line in su.read_text().splitlines():
+                parts = line.split("\t")
+                if len(parts) >= 2 and parts[1].strip().isdigit():
+                    stack = max(stack, int(parts[1]))
+    return Footprint(target=target, step_stack=stack, **totals)
