@@ -158,7 +158,7 @@ def main() -> None:
         t0 = time.perf_counter()
         ex = export_c(lqi, kf, prefix="lqi_kf")
         t1 = time.perf_counter()
-        compile_shared(ex, tmp / "so")
+        lib = compile_shared(ex, tmp / "so")
         t2 = time.perf_counter()
         print(f"export LQI + KF: {(t1 - t0) * 1e3:.1f} ms, compile (cc -O2, shared): "
               f"{(t2 - t1) * 1e3:.0f} ms")
@@ -169,7 +169,7 @@ def main() -> None:
         ns_py = (time.perf_counter() - t0) / len(R) * 1e9
         from maglab.export.host import HostController
 
-        host = HostController(ex, tmp / "so" / f"lib{ex.prefix}.so")
+        host = HostController(ex, lib)
         host.run(Y, R)
         t0 = time.perf_counter()
         for _ in range(5):
@@ -217,8 +217,9 @@ def _embedded(plant, args, tmp: Path, *, mpc_only: bool = False) -> None:
     for N in (int(v) for v in args.mpc_horizons.split(",") if v.strip()):
         cases.append((f"MPC + KF (N = {N}, Nc = {min(N, 10)}, double)", "mpc", "kf",
                       {} if N == 100 else {"horizon": N, "control_horizon": min(N, 10)}))
-    for label, cname, ename, opts in cases:
+    for i, (label, cname, ename, opts) in enumerate(cases):
         ctrl, est = design_controller(cname, plant, **opts), design_estimator(ename, plant)
+        case = f"{i}-{cname}"  # a folder (and so a library path) per case
         Yc, Rc = _record(plant, ctrl, est, args.mpc_steps if cname == "mpc" else args.steps)
         for target in ("avr", "cortex-m3", "cortex-m4"):
             if missing_tools(target):
@@ -226,14 +227,14 @@ def _embedded(plant, args, tmp: Path, *, mpc_only: bool = False) -> None:
                 continue
             f32 = cname != "mpc"  # float32 MPC is refused (maglab.export.mpc: measured why)
             ex = export_c(ctrl, est, prefix="ctl", float32=f32)
-            fp = footprint(ex, target=target, work_dir=tmp / f"fp-{cname}-{target}")
+            fp = footprint(ex, target=target, work_dir=tmp / f"fp-{case}-{target}")
             size = f"{_fits(fp, target)}; export {fp.flash} B flash, {fp.ram} B static RAM"
             if cname == "mpc" and target == "avr":
                 rows.append((label, target, None, "not run: avr-gcc's double is 32 bits and "
                              f"float32 MPC is refused; sized with it: {size}"))
                 continue
-            uh = HostController(ex, compile_shared(ex, tmp / f"h-{cname}-{target}")).run(Yc, Rc)
-            run = run_on_target(ex, Yc, Rc, target=target, work_dir=tmp / f"{cname}-{target}",
+            uh = HostController(ex, compile_shared(ex, tmp / f"h-{case}-{target}")).run(Yc, Rc)
+            run = run_on_target(ex, Yc, Rc, target=target, work_dir=tmp / f"{case}-{target}",
                                 timeout=3600)
             same = bool(np.array_equal(run.u, uh))
             dev = float(np.max(np.abs(run.u - uh)))

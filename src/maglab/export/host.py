@@ -40,11 +40,23 @@ def c_compiler() -> str:
     raise MaglabError("no C compiler found (set CC, or install gcc)")
 
 
+def _fresh_library_path(work: Path, name: str) -> Path:
+    """``work/lib<name>.so``, or ``lib<name>-2.so``, ... when that name exists: the dynamic
+    loader hands back an already loaded library for a path it has seen (the old code, even
+    after the file is rebuilt), so every build gets a name of its own."""
+    lib = work / f"lib{name}.so"
+    k = 1
+    while lib.exists():
+        k += 1
+        lib = work / f"lib{name}-{k}.so"
+    return lib
+
+
 def compile_shared(export, out_dir=None, *, extra_cflags=()) -> Path:
     """Write ``export`` and build ``lib<prefix>.so`` from it; returns the library's path."""
     work = Path(out_dir) if out_dir is not None else Path(tempfile.mkdtemp(prefix="maglab-c-"))
     export.write(work)
-    lib = work / f"lib{export.prefix}.so"
+    lib = _fresh_library_path(work, export.prefix)
     cmd = [c_compiler(), *build_flags(export), *extra_cflags, "-fPIC", "-shared", "-o", str(lib)]
     cmd += [f"-I{work / d}" for d in export.include_dirs] + [f"-I{work}"]
     cmd += [f"-D{d}" for d in export.defines]
@@ -123,7 +135,7 @@ def compile_many(exports, out_dir=None, *, extra_cflags=()) -> Path:
             raise ParameterError(f"compile_many: {ex.prefix} brings solver files; build it alone")
         ex.write(work)
         sources += [str(work / s) for s in ex.sources]
-    lib = work / "libmaglab_exports.so"
+    lib = _fresh_library_path(work, "maglab_exports")
     cmd = [c_compiler(), *CFLAGS, *extra_cflags, "-fPIC", "-shared", "-o", str(lib),
            f"-I{work}", *sources, "-lm"]
     proc = subprocess.run(cmd, capture_output=True, text=True)

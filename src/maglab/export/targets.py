@@ -12,7 +12,8 @@ Targets (:data:`TARGETS`):
   qemu is not cycle-accurate: run with ``-icount shift=0`` it advances its virtual clock by
   1 ns per executed instruction, and SysTick (25 MHz on the MPS2 boards) timing the whole
   run of ``K`` steps gives the **instructions** per step (resolution 40 instructions per
-  run). Cycles on silicon are
+  run; the timer's 24-bit reloads counted by its interrupt, so a run may exceed 2^24 ticks =
+  6.7e8 instructions: the MPC's). Cycles on silicon are
   at least that (Cortex-M3/M4: 1 cycle for most data processing, 2 for loads, 2-4 for taken
   branches, 1 for single-precision FPU multiply/add), so the table's Cortex-M figures are
   lower bounds at zero wait states.
@@ -134,15 +135,24 @@ static int semihost(int op, void *arg)
     return r0;
 }
 static void out_char(char ch) { semihost(0x03, &ch); }
+#define ICSR (*(volatile uint32_t *)0xE000ED04u)
+static volatile uint32_t wraps;  /* SysTick reloads: a run may exceed its 24 bits */
+void SysTick_Handler(void) { ++wraps; }
 static void platform_init(void)
 {
 #if defined(__ARM_FP)
     *(volatile uint32_t *)0xE000ED88u |= (0xFu << 20); /* CPACR: enable CP10/CP11 (FPU) */
     __asm__ volatile("dsb\n isb");
 #endif
-    SYST_RVR = 0x00FFFFFFu; SYST_CVR = 0; SYST_CSR = 5u; /* processor clock, enabled */
+    SYST_RVR = 0x00FFFFFFu; SYST_CVR = 0; SYST_CSR = 7u; /* processor clock, interrupt, on */
 }
-static uint32_t now(void) { return 0x00FFFFFFu - SYST_CVR; }  /* counts up, 24 bits */
+static uint32_t now(void)  /* counts up: 2^24 per reload plus the current count */
+{
+    uint32_t w, v;
+    do { w = wraps; v = SYST_CVR; } while (w != wraps);
+    if ((ICSR & (1u << 26)) && v > 0x00800000u) ++w;  /* reloaded, handler not yet run */
+    return (w << 24) + (0x00FFFFFFu - v);
+}
 static void platform_exit(void)
 {
     semihost(0x18, (void *)0x20026u); /* SYS_EXIT, ADP_Stopped_ApplicationExit (AArch32) */
@@ -234,11 +244,12 @@ void Reset_Handler(void)
     for (;;) {}
 }
 void Default_Handler(void) { for (;;) {} }
+void SysTick_Handler(void);  /* the harness's: counts the 24-bit timer's reloads */
 __attribute__((section(".isr_vector"), used))
 void (*const vectors[16])(void) = {
     (void (*)(void))&_estack, Reset_Handler, Default_Handler, Default_Handler,
     Default_Handler, Default_Handler, Default_Handler, 0, 0, 0, 0, Default_Handler,
-    Default_Handler, 0, Default_Handler, Default_Handler,
+    Default_Handler, 0, Default_Handler, SysTick_Handler,
 };
 """
 
