@@ -324,3 +324,20 @@ def test_scheduled_pid_with_a_linear_table(variable, tmp_path):
     rel, span = _rel_error(HostController(exports[0], lib).run(Y, R), up, ctrl)
     assert rel <= 1e-12
     assert np.max(np.abs(HostController(exports[1], lib).run(Y, R) - up)) <= 1e-4 * span
+
+
+def test_a_rebuild_in_the_same_folder_is_loaded_afresh(tmp_path):
+    """The dynamic loader hands back an already loaded library for a path it has seen:
+    ``compile_shared`` names every build anew, so two designs built into one folder under
+    one prefix each run their own code."""
+    plant = get_plant("inteco-rig")
+    a, b = design_controller("pid", plant), design_controller("rst", plant)
+    ea, eb = export_c(a, prefix="same", float32=True), export_c(b, prefix="same", float32=True)
+    la, lb = compile_shared(ea, tmp_path), compile_shared(eb, tmp_path)
+    assert la != lb
+    ha, hb = HostController(ea, la), HostController(eb, lb)
+    y, r = [0.0105], 0.010
+    ua, ub = float(ha.step(y, r)[0]), float(hb.step(y, r)[0])
+    assert ua != ub
+    assert ub == pytest.approx(float(python_commands(b, None, np.array([y]), [r])[0, 0]),
+                               abs=1e-6)

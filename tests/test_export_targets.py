@@ -3,7 +3,8 @@ run on simavr at 16 MHz) and Cortex-M3/M4 (arm-none-eabi-gcc, run on qemu's mps2
 mps2-an386 with semihosting), driven with a recorded closed-loop run; each target's commands
 equal the host build's on the same inputs (bit for bit: the same IEEE operations in the same
 order, no fused multiply-adds), and the run reports its cycles (AVR) or instructions
-(Cortex-M, qemu -icount) per step.
+(Cortex-M, qemu -icount) per step. MPC + KF (double, OSQP's generated solver) runs on the M4F
+and agrees with the host to 1e-9 of the range (its ADMM iterates are not bit for bit).
 
 The toolchains come from Debian (``.ci/run`` installs them as root); a test skips only when
 it is not root and the tools are missing, and says so.
