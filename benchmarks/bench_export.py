@@ -1,7 +1,11 @@
 """C export speed (issue 16): export + compile time, host step time of the exported LQI + KF,
-and the embedded cost table (cycles per step on simavr, instructions per step on qemu).
+and the embedded cost table (cycles per step on simavr, instructions per step on qemu), each
+export's own flash and static RAM (``maglab.export.targets.footprint``) against a board:
+ATmega328P (32 KB / 2 KB), STM32F103RB (Cortex-M3, 128 KB / 20 KB), STM32F303RE (Cortex-M4F,
+512 KB / 64 KB).
 
     PYTHONPATH=src python benchmarks/bench_export.py [--steps 200] [--no-embedded]
+        [--mpc-horizons 100,20,10] [--mpc-steps 5] [--only-mpc]
 
 Host step: the exported ``NAME_step`` timed in a native C loop (1e6 steps over a recorded
 run, ``clock_gettime``), against maglab's Python runtime on the same samples (the peer the C
@@ -141,7 +145,8 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=200)
     ap.add_argument("--no-embedded", action="store_true")
     ap.add_argument("--mpc-steps", type=int, default=5,
-                    help="MPC steps on qemu (soft double; N = 100: ~3 min of qemu per 5 steps)")
+                    help="MPC steps on qemu (soft double, 1.2e9 instructions per step at N = "
+                         "100: ~5 min of qemu per 10 steps and target)")
     ap.add_argument("--mpc-horizons", default="100,20,10",
                     help="MPC + KF horizons N for the embedded table (100: the rig's design, "
                          "Nc = 10 for all)")
