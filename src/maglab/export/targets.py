@@ -138,12 +138,8 @@ static void out_char(char ch) { semihost(0x03, &ch); }
 #define ICSR (*(volatile uint32_t *)0xE000ED04u)
 static volatile uint32_t wraps;  /* SysTick reloads: a run may exceed its 24 bits */
 void SysTick_Handler(void) { ++wraps; }
-static void platform_init(void)
+static void platform_init(void)  /* the FPU: enabled by the startup's Reset_Handler */
 {
-#if defined(__ARM_FP)
-    *(volatile uint32_t *)0xE000ED88u |= (0xFu << 20); /* CPACR: enable CP10/CP11 (FPU) */
-    __asm__ volatile("dsb\n isb");
-#endif
     SYST_RVR = 0x00FFFFFFu; SYST_CVR = 0; SYST_CSR = 7u; /* processor clock, interrupt, on */
 }
 static uint32_t now(void)  /* counts up: 2^24 per reload plus the current count */
@@ -237,6 +233,12 @@ extern uint32_t _sidata, _sdata, _edata, _sbss, _ebss, _estack;
 int main(void);
 void Reset_Handler(void)
 {
+#if defined(__ARM_FP)
+    /* CPACR: enable CP10/CP11 (the FPU) first: main's own code may use VFP registers before
+       it calls anything (a small MPC run did: a NOCP UsageFault, then a hang) */
+    *(volatile uint32_t *)0xE000ED88u |= (0xFu << 20);
+    __asm__ volatile("dsb\n isb");
+#endif
     uint32_t *src = &_sidata, *dst = &_sdata;
     while (dst < &_edata) *dst++ = *src++;
     for (dst = &_sbss; dst < &_ebss; ) *dst++ = 0u;
