@@ -36,7 +36,7 @@ clipped 3.5 %, sinusoidal RST 67 % of the samples) RST 1.6e-2 -> 5.6e-6, sinusoi
 
 Used where it pays: a form whose unsaturated dynamics has an undamped mode, where rounding
 accumulates; a strictly stable form forgets its rounding and keeps its own coordinates (the
-observer-based compensator: 1.4e-5 there, 3.3e-5 in modal coordinates). Not for a form with
+observer-based compensator: 1.4e-5 there, 3.3e-5 in eigenvector coordinates). Not for a form with
 conditionally integrated states (``windup``: the rule reads a state's own ``Bc`` increment,
 which the transform mixes), nor one whose undamped and damped modes are too close to split
 (``cond(V)`` above :data:`MAX_CONDITION`): :func:`modal_form` returns ``None`` there and the
