@@ -12,7 +12,8 @@ Targets (:data:`TARGETS`):
   qemu is not cycle-accurate: run with ``-icount shift=0`` it advances its virtual clock by
   1 ns per executed instruction, and SysTick (25 MHz on the MPS2 boards) timing the whole
   run of ``K`` steps gives the **instructions** per step (resolution 40 instructions per
-  run). Cycles on silicon are
+  run; the timer's 24-bit reloads counted by its interrupt, so a run may exceed 2^24 ticks =
+  6.7e8 instructions: the MPC's). Cycles on silicon are
   at least that (Cortex-M3/M4: 1 cycle for most data processing, 2 for loads, 2-4 for taken
   branches, 1 for single-precision FPU multiply/add), so the table's Cortex-M figures are
   lower bounds at zero wait states.
@@ -35,7 +36,8 @@ import numpy as np
 
 from maglab.errors import MaglabError, ParameterError
 
-__all__ = ["TARGETS", "Target", "TargetRun", "missing_tools", "run_on_target"]
+__all__ = ["TARGETS", "Footprint", "Target", "TargetRun", "footprint", "missing_tools",
+           "run_on_target"]
 
 
 @dataclass(frozen=True)
@@ -133,15 +135,20 @@ static int semihost(int op, void *arg)
     return r0;
 }
 static void out_char(char ch) { semihost(0x03, &ch); }
-static void platform_init(void)
+#define ICSR (*(volatile uint32_t *)0xE000ED04u)
+static volatile uint32_t wraps;  /* SysTick reloads: a run may exceed its 24 bits */
+void SysTick_Handler(void) { ++wraps; }
+static void platform_init(void)  /* the FPU: enabled by the startup's Reset_Handler */
 {
-#if defined(__ARM_FP)
-    *(volatile uint32_t *)0xE000ED88u |= (0xFu << 20); /* CPACR: enable CP10/CP11 (FPU) */
-    __asm__ volatile("dsb\n isb");
-#endif
-    SYST_RVR = 0x00FFFFFFu; SYST_CVR = 0; SYST_CSR = 5u; /* processor clock, enabled */
+    SYST_RVR = 0x00FFFFFFu; SYST_CVR = 0; SYST_CSR = 7u; /* processor clock, interrupt, on */
 }
-static uint32_t now(void) { return 0x00FFFFFFu - SYST_CVR; }  /* counts up, 24 bits */
+static uint32_t now(void)  /* counts up: 2^24 per reload plus the current count */
+{
+    uint32_t w, v;
+    do { w = wraps; v = SYST_CVR; } while (w != wraps);
+    if ((ICSR & (1u << 26)) && v > 0x00800000u) ++w;  /* reloaded, handler not yet run */
+    return (w << 24) + (0x00FFFFFFu - v);
+}
 static void platform_exit(void)
 {
     semihost(0x18, (void *)0x20026u); /* SYS_EXIT, ADP_Stopped_ApplicationExit (AArch32) */
@@ -226,6 +233,12 @@ extern uint32_t _sidata, _sdata, _edata, _sbss, _ebss, _estack;
 int main(void);
 void Reset_Handler(void)
 {
+#if defined(__ARM_FP)
+    /* CPACR: enable CP10/CP11 (the FPU) first: main's own code may use VFP registers before
+       it calls anything (a small MPC run did: a NOCP UsageFault, then a hang) */
+    *(volatile uint32_t *)0xE000ED88u |= (0xFu << 20);
+    __asm__ volatile("dsb\n isb");
+#endif
     uint32_t *src = &_sidata, *dst = &_sdata;
     while (dst < &_edata) *dst++ = *src++;
     for (dst = &_sbss; dst < &_ebss; ) *dst++ = 0u;
@@ -233,11 +246,12 @@ void Reset_Handler(void)
     for (;;) {}
 }
 void Default_Handler(void) { for (;;) {} }
+void SysTick_Handler(void);  /* the harness's: counts the 24-bit timer's reloads */
 __attribute__((section(".isr_vector"), used))
 void (*const vectors[16])(void) = {
     (void (*)(void))&_estack, Reset_Handler, Default_Handler, Default_Handler,
     Default_Handler, Default_Handler, Default_Handler, 0, 0, 0, 0, Default_Handler,
-    Default_Handler, 0, Default_Handler, Default_Handler,
+    Default_Handler, 0, Default_Handler, SysTick_Handler,
 };
 """
 
@@ -362,3 +376,61 @@ def run_on_target(export, Y, R, *, target: str, work_dir=None, timeout: float = 
         per_step, max_step = (counts[0] - counts[1]) * 40.0 / K, None
     return TargetRun(target=target, u=u, per_step=per_step, max_step=max_step, counts=t.counts,
                      us_per_step=per_step / t.clock_hz * 1e6, sizes=sizes, log=text[-4000:])
+
+
+@dataclass(frozen=True)
+class Footprint:
+    """The export's own memory on ``target`` (its object files, no harness, no libc/libm):
+    ``text``, ``data``, ``bss`` [bytes] as ``size`` reports them, ``flash = text + data``
+    (initialised data is stored in flash and copied), ``ram = data + bss`` (static), and
+    ``step_stack``: the largest stack frame of one of its functions (``-fstack-usage``; the
+    step's own frame holds the MPC's QP vectors). AVR: avr-gcc puts ``const`` tables in RAM
+    too (no ``PROGMEM`` in a portable export), so its ``data`` is RAM."""
+
+    target: str
+    text: int
+    data: int
+    bss: int
+    step_stack: int
+
+    @property
+    def flash(self) -> int:
+        return self.text + self.data
+
+    @property
+    def ram(self) -> int:
+        return self.data + self.bss
+
+
+def footprint(export, *, target: str, work_dir=None) -> Footprint:
+    """Compile ``export``'s sources for ``target`` (its flags, ``-ffunction-sections``) and
+    sum their sizes; nothing is linked or run."""
+    if target not in TARGETS:
+        raise ParameterError(f"unknown target {target!r}; allowed: {', '.join(TARGETS)}")
+    missing = [tool for tool in (TARGETS[target].compiler,) if shutil.which(tool) is None]
+    if missing:
+        raise MaglabError(f"target {target}: {missing[0]} not installed")
+    from maglab.export.host import build_flags
+
+    t = TARGETS[target]
+    work = Path(work_dir) if work_dir is not None else Path(tempfile.mkdtemp(prefix="maglab-f-"))
+    export.write(work)
+    flags = [f for f in build_flags(export) if f != "-O2"] + list(t.cflags)
+    incs = [f"-I{work}"] + [f"-I{work / d}" for d in export.include_dirs]
+    size_tool = "avr-size" if target == "avr" else "arm-none-eabi-size"
+    totals = {"text": 0, "data": 0, "bss": 0}
+    stack = 0
+    for i, src in enumerate(export.sources):
+        obj = work / f"fp{i}.o"
+        _run([t.compiler, *flags, *incs, *[f"-D{d}" for d in export.defines], "-fstack-usage",
+              "-ffunction-sections", "-fdata-sections", "-c", str(work / src), "-o", str(obj)],
+             timeout=300, what=f"{t.compiler} ({target})")
+        for k, v in _sizes(obj, size_tool).items():
+            totals[k] += v
+        su = obj.with_suffix(".su")
+        if su.exists():
+            for line in su.read_text().splitlines():
+                parts = line.split("\t")
+                if len(parts) >= 2 and parts[1].strip().isdigit():
+                    stack = max(stack, int(parts[1]))
+    return Footprint(target=target, step_stack=stack, **totals)
