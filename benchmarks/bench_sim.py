@@ -51,6 +51,7 @@ than python-control and >= 40x faster than ``solve_ivp`` per sample.
 from __future__ import annotations
 
 import argparse
+import gc
 import math
 import os
 import time
@@ -378,6 +379,10 @@ def run_limit(pb: Problem):
 
 
 def timed(fn):
+    """``(seconds, fn())``, after a full collection: the peers leave cyclic garbage (10,000
+    ``solve_ivp`` calls), which without it made the next routes' runs (maglab's kernel
+    included) 2-3x slower until the collector ran; every method is timed from a clean heap."""
+    gc.collect()
     t0 = time.perf_counter()
     out = fn()
     return time.perf_counter() - t0, out
