@@ -1,5 +1,5 @@
-"""Products of the small dense matrices of the compiled estimators and the NMPC (3 x 3 to
-6 x 6), for numba kernels.
+"""Products of the small dense matrices of the compiled estimators (EKF, UKF: 3 x 3 to 6 x 6),
+for numba kernels.
 
 A loop beats a BLAS call at these sizes (the call and its checks cost more than the 27
 multiply-adds of a 3 x 3 product); inlined, LLVM unrolls it. Shapes are the caller's to check.
