@@ -14,7 +14,8 @@ from maglab.cli.main import app
 
 #: Every command that takes a plant (a preset argument, --plant/--plants or --plant-file).
 PLANT_COMMANDS = ("analyze", "design", "simulate", "batch", "compare", "replay", "zones",
-                  "identify greybox", "identify validate", "rig run", "rig virtual", "rig demo")
+                  "identify greybox", "identify validate", "rig run", "rig virtual", "rig demo",
+                  "ui")
 
 
 def _commands():
@@ -39,7 +40,7 @@ def _takes_a_plant(cmd) -> bool:
 
 
 #: Commands that take a plant but not yet every shared option (the live page's runs).
-NOT_YET_SHARED = ("ui",)
+NOT_YET_SHARED = ()
 
 
 def test_the_list_of_plant_commands_is_complete():
@@ -145,3 +146,19 @@ def test_rig_commands_carry_model_and_coils_to_the_plant_and_the_virtual_rig(cap
         code = main([*cmd, "--model", "full"])
         _, err = capsys.readouterr()
         assert code == 2 and "--model/--coils" in err and err.count("\n") == 1, cmd
+
+
+def test_the_page_passes_the_plant_options_to_its_runs(tmp_path, capsys):
+    """`maglab ui --model full --coils single`: every run the page starts is `maglab rig run`
+    with the same options; an option the plant lacks is one line and exit 2, before serving."""
+    from maglab.ui import RunManager
+
+    manager = RunManager(tmp_path, defaults={"plant": "inteco-rig", "model": "full",
+                                             "coils": "single"})
+    cmd = manager.command(manager.defaults, tmp_path / "run-1", "127.0.0.1:1")
+    assert cmd[cmd.index("--model") + 1] == "full" and cmd[cmd.index("--coils") + 1] == "single"
+    assert "--model" not in RunManager(tmp_path).command(RunManager(tmp_path).defaults,
+                                                         tmp_path / "r", "127.0.0.1:1")
+    assert main(["ui", "--plant", "agh", "--coils", "double", "--port", "0"]) == 2
+    _, err = capsys.readouterr()
+    assert "--model/--coils" in err and err.count("\n") == 1

@@ -12,7 +12,14 @@ from typing import Annotated
 
 import typer
 
-from maglab.cli.common import load_plant, period
+from maglab.cli.common import (
+    CoilsOption,
+    JsonOption,
+    ModelOption,
+    PlantFileOption,
+    load_plant,
+    period,
+)
 
 __all__ = ["register", "run_ui"]
 
@@ -38,29 +45,42 @@ def register(app: typer.Typer, console) -> None:
         port: Annotated[int, typer.Option(help="Port (0: any free port).")] = 8765,
         start: Annotated[bool, typer.Option(
             "--start/--no-start", help="Start a run at once.")] = False,
+        plant_file: PlantFileOption = None,
+        model: ModelOption = None,
+        coils: CoilsOption = None,
+        as_json: JsonOption = False,
     ) -> None:
-        """Serve the live scope and tuning page; prints its URL first."""
+        """Serve the live scope and tuning page; prints its URL first (with --json: one JSON
+        line with it)."""
         run_ui(plant=plant, controller=controller, estimator=estimator, reference=reference,
-               duration=duration, out=out, host=host, port=port, start=start)
+               duration=duration, out=out, host=host, port=port, start=start,
+               plant_file=plant_file, model=model, coils=coils, as_json=as_json)
 
 
 def run_ui(*, plant: str, controller: str, estimator: str, reference: str, duration: str,
-           out: str, host: str, port: int, start: bool) -> None:
+           out: str, host: str, port: int, start: bool, plant_file: str | None = None,
+           model: str | None = None, coils: str | None = None, as_json: bool = False) -> None:
+    import json
+
     from maglab.errors import ParameterError
     from maglab.ui import RunManager, serve
 
-    load_plant(plant)  # an unknown preset is one line and exit 2, before the server starts
+    # an unknown preset or option is one line and exit 2, before the server starts
+    load_plant(None if plant_file else plant, plant_file=plant_file, model=model, coils=coils)
     seconds = period(duration, name="duration")
     if not 0 <= port < 65536:
         raise ParameterError(f"--port must be 0..65535, got {port}")
-    manager = RunManager(Path(out), defaults={"plant": plant, "controller": controller,
-                                              "estimator": estimator, "reference": reference,
-                                              "duration": seconds})
+    defaults = {"plant": plant, "controller": controller, "estimator": estimator,
+                "reference": reference, "duration": seconds}
+    defaults.update({k: v for k, v in (("plant_file", plant_file), ("model", model),
+                                       ("coils", coils)) if v})
+    manager = RunManager(Path(out), defaults=defaults)
     if start:
         manager.start()
 
     def announce(url: str) -> None:
-        print(url, flush=True)
+        print(json.dumps({"url": url, "host": host, "out": str(out)}) if as_json else url,
+              flush=True)
 
     attach = next(iter(manager.runs), None)
     serve(manager, host=host, port=port, launch=True, attach_run=attach, announce=announce)

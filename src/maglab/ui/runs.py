@@ -81,13 +81,14 @@ class RunManager:
     ----------
     out_root : folder under which each started run gets its own folder (``run-1``, ...)
     defaults : the run settings used where a start request gives none: ``plant`` (preset
-        name, or ``plant_file``), ``controller``, ``estimator``, ``reference``, ``duration``
+        name, or ``plant_file``; ``model``, ``coils``: the Inteco options), ``controller``,
+        ``estimator``, ``reference``, ``duration``
         [s], ``liftoff`` (bool)
     python : interpreter that runs ``-m maglab rig run`` (this one by default)
     """
 
-    SETTINGS = ("plant", "plant_file", "controller", "estimator", "reference", "duration",
-                "liftoff")
+    SETTINGS = ("plant", "plant_file", "model", "coils", "controller", "estimator", "reference",
+                "duration", "liftoff")
 
     def __init__(self, out_root: str | Path, *, defaults: dict | None = None,
                  python: str | None = None) -> None:
@@ -113,7 +114,8 @@ class RunManager:
                     or not (0 < float(duration) <= 24 * 3600):
                 raise ParameterError(f"duration must be a number of seconds in (0, 86400], "
                                      f"got {duration!r}")
-        for key in ("plant", "plant_file", "controller", "estimator", "reference"):
+        for key in ("plant", "plant_file", "model", "coils", "controller", "estimator",
+                    "reference"):
             value = settings.get(key)
             if value is not None and (not isinstance(value, str) or not value.strip()
                                       or value.startswith("-")):
@@ -142,6 +144,9 @@ class RunManager:
                "--out", str(folder), "--control", control, "--json"]
         if plant:
             cmd.append(plant)
+        for option in ("model", "coils"):  # the Inteco plant options, as `maglab rig run`'s
+            if s.get(option):
+                cmd += [f"--{option}", s[option]]
         if s.get("liftoff"):
             cmd.append("--liftoff")
         return cmd
