@@ -106,15 +106,17 @@ def test_pid_gains_that_do_not_fit_are_a_limit_cycle_not_ok():
 
 
 def test_simulate_command_says_not_tracking_for_manna_lqr(capsys):
-    """issue 14: ``--plant manna --controller lqr`` ends 488 mm from the stairs (was ok)."""
-    code = main(["simulate", "--plant", "manna", "--controller", "lqr", "--duration", "3s",
-                 "--json"])
+    """issue 14: ``--plant manna --controller lqr`` ends 488 mm from the Inteco stairs (was
+    ok; manna's own default reference is now its 500 mm design point, which it holds)."""
+    code = main(["simulate", "--plant", "manna", "--controller", "lqr", "--reference", "stairs",
+                 "--duration", "3s", "--json"])
     data = json.loads(capsys.readouterr().out)
     assert code in (0, None) and data["status"] == "not-tracking"
     v = data["verdict"]
     assert v["status"] == "not-tracking" and v["final_error_m"] > 0.4
     assert v["final_error_m"] > v["limits"]["final_error_m"]
-    main(["simulate", "--plant", "manna", "--controller", "lqr", "--duration", "3s"])
+    main(["simulate", "--plant", "manna", "--controller", "lqr", "--reference", "stairs",
+          "--duration", "3s"])
     text = capsys.readouterr().out
     assert "verdict not-tracking: final error" in text
 
