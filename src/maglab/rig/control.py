@@ -307,10 +307,9 @@ class ControlServer(threading.Thread):
             self._send(c, {**base, "ok": False, "error": " ".join(str(exc).split())})
 
     def _build(self, c: _Client, base: dict, op: str, req: dict) -> None:
-        """A builder thread: the new controller, prepared by the run's engine; off the
-        loop's core and at the ordinary policy (it inherits the server's pinning and
-        priority, and a build takes up to seconds of CPU)."""
-        _leave_the_loops_cpu()
+        """A builder thread: the new controller, prepared by the run's engine, at the ordinary
+        policy on the loop's core (:func:`_ordinary_policy`)."""
+        _ordinary_policy()
         try:
             change = self._change(op, req)
             if change.kind == "controller":
@@ -466,13 +465,11 @@ def _join_the_loops_cpu() -> None:
         pass
 
 
-def _leave_the_loops_cpu() -> None:
-    """Undo :func:`_join_the_loops_cpu` and the helper priority for the calling (builder)
-    thread: every CPU, SCHED_OTHER."""
-    try:
-        os.sched_setaffinity(0, set(range(os.cpu_count() or 1)))
-    except (AttributeError, OSError, ValueError):
-        pass
+def _ordinary_policy() -> None:
+    """The calling (builder) thread at SCHED_OTHER, kept on the loop's core
+    (:func:`_join_the_loops_cpu`, inherited): there it runs, and holds the interpreter, only
+    while the loop sleeps, and a stall of another core cannot stop the loop on the lock; a C
+    compiler it starts inherits both (slower to build, never in the loop's way)."""
     try:
         if os.sched_getscheduler(0) != os.SCHED_OTHER:
             os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
