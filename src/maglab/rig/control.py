@@ -139,10 +139,10 @@ class ControlServer(threading.Thread):
 
     # ------------------------------------------------------------------ loop
     def run(self) -> None:
-        from maglab.rig.realtime import helper_thread_priority
+        from maglab.rig.realtime import helper_thread_priority, join_the_loops_cpu
 
         helper_thread_priority()
-        _join_the_loops_cpu()
+        join_the_loops_cpu()
         pass_at = 0
         while not self._halt.is_set():
             now = time.monotonic_ns()
@@ -452,24 +452,12 @@ class ControlServer(threading.Thread):
             c.cursor = head
 
 
-def _join_the_loops_cpu() -> None:
-    """Pin the calling (server) thread to the loop's CPU (``enter_realtime``'s default, the
-    last one allowed). On another core, a stall of that core (a shared VM stops whole cores
-    for ~100 ms) while this thread holds the interpreter would stop the loop on the
-    interpreter lock while the rig, on the loop's core, runs on: the ball drops. On the loop's
-    core a stall stops both (and the virtual rig, whose clock skips it), and at its lower
-    SCHED_FIFO priority this thread runs only while the loop sleeps."""
-    try:
-        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[-1]})
-    except (AttributeError, OSError):
-        pass
-
-
 def _ordinary_policy() -> None:
     """The calling (builder) thread at SCHED_OTHER, kept on the loop's core
-    (:func:`_join_the_loops_cpu`, inherited): there it runs, and holds the interpreter, only
-    while the loop sleeps, and a stall of another core cannot stop the loop on the lock; a C
-    compiler it starts inherits both (slower to build, never in the loop's way)."""
+    (:func:`maglab.rig.realtime.join_the_loops_cpu`, inherited): there it runs, and holds the
+    interpreter, only while the loop sleeps, and a stall of another core cannot stop the loop
+    on the lock; a C compiler it starts inherits both (slower to build, never in the loop's
+    way)."""
     try:
         if os.sched_getscheduler(0) != os.SCHED_OTHER:
             os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))

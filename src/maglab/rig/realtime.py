@@ -19,7 +19,7 @@ import sys
 import time
 
 __all__ = ["sleep_until", "enter_realtime", "leave_realtime", "RealtimeState",
-           "helper_thread_priority", "ordinary_priority"]
+           "helper_thread_priority", "join_the_loops_cpu", "ordinary_priority"]
 
 CLOCK_MONOTONIC = 1
 TIMER_ABSTIME = 1
@@ -136,6 +136,19 @@ def leave_realtime(st: RealtimeState) -> None:
         _libc.munlockall()
     if st.gc_was_enabled:
         gc.enable()
+
+
+def join_the_loops_cpu() -> None:
+    """Pin the calling helper thread (control server, recorder) to the loop's CPU
+    (``enter_realtime``'s default, the last one allowed). On another core, a stall of that core
+    (a shared VM stops whole cores for ~100 ms) while the helper holds the interpreter would
+    stop the loop on the interpreter lock while the rig, on the loop's core, runs on: the ball
+    drops. On the loop's core a stall stops both (and the virtual rig, whose clock skips it),
+    and at its lower SCHED_FIFO priority the helper runs only while the loop sleeps."""
+    try:
+        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[-1]})
+    except (AttributeError, OSError):
+        pass
 
 
 def helper_thread_priority(priority: int = 10) -> bool:

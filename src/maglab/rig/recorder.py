@@ -83,9 +83,10 @@ class Recorder(threading.Thread):
         self._halt = threading.Event()
 
     def run(self) -> None:
-        from maglab.rig.realtime import helper_thread_priority
+        from maglab.rig.realtime import helper_thread_priority, join_the_loops_cpu
 
         helper_thread_priority()
+        join_the_loops_cpu()  # its writes hold the interpreter: never on a core that can stall
         last = time.monotonic()
         while not self._halt.wait(self.flush_period):
             self._flush()
