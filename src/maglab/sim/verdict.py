@@ -47,6 +47,7 @@ import numpy as np
 
 from maglab.errors import ParameterError
 from maglab.sim.run_numbers import COLUMNS, run_numbers
+from maglab.validation import check_record
 
 __all__ = ["VerdictLimits", "DEFAULT_LIMITS", "JudgedWindow", "judged_window", "judge",
            "judge_runs", "STATUSES", "LOSS_STATUSES", "parse_limits", "describe"]
@@ -83,10 +84,7 @@ class VerdictLimits:
     saturation: float = 0.25
 
     def __post_init__(self) -> None:
-        for name, value in asdict(self).items():
-            if not (isinstance(value, (int, float)) and np.isfinite(value) and value >= 0):
-                raise ParameterError(f"VerdictLimits.{name} must be a number >= 0, got "
-                                     f"{value!r}")
+        check_record(self, nonnegative=tuple(asdict(self)))  # finite reals >= 0
         if self.saturation > 1:
             raise ParameterError(f"VerdictLimits.saturation is a share in [0, 1], got "
                                  f"{self.saturation!r}")
