@@ -24,7 +24,6 @@ from __future__ import annotations
 import copy
 import json
 import math
-import os
 import selectors
 import socket
 import threading
@@ -308,17 +307,22 @@ class ControlServer(threading.Thread):
 
     def _build(self, c: _Client, base: dict, op: str, req: dict) -> None:
         """A builder thread: the new controller, prepared by the run's engine, at the ordinary
-        policy on the loop's core (:func:`_ordinary_policy`)."""
-        _ordinary_policy()
-        try:
-            change = self._change(op, req)
-            if change.kind == "controller":
-                change.value = self.state.prepare(change.value)
-            self.built.append((c, base, change, None))
-        except (MaglabError, ValueError, TypeError, KeyError, OSError) as exc:
-            self.built.append((c, base, None, " ".join(str(exc).split())))
-        except Exception as exc:  # noqa: BLE001 - a builder's bug is the request's error
-            self.built.append((c, base, None, f"{type(exc).__name__}: {exc}"))
+        policy (:func:`maglab.rig.realtime.ordinary_priority`) on the loop's core, which it
+        inherits from the server (:func:`maglab.rig.realtime.join_the_loops_cpu`): there it
+        runs, and holds the interpreter, only while the loop sleeps, and a stall of another
+        core cannot stop the loop on the lock; a C compiler it starts inherits both."""
+        from maglab.rig.realtime import ordinary_priority
+
+        with ordinary_priority():
+            try:
+                change = self._change(op, req)
+                if change.kind == "controller":
+                    change.value = self.state.prepare(change.value)
+                self.built.append((c, base, change, None))
+            except (MaglabError, ValueError, TypeError, KeyError, OSError) as exc:
+                self.built.append((c, base, None, " ".join(str(exc).split())))
+            except Exception as exc:  # noqa: BLE001 - a builder's bug is the request's error
+                self.built.append((c, base, None, f"{type(exc).__name__}: {exc}"))
         self.wake()
 
     def _take_built(self) -> None:
@@ -450,19 +454,6 @@ class ControlServer(threading.Thread):
                         c.cursor += i + 1
                         return
             c.cursor = head
-
-
-def _ordinary_policy() -> None:
-    """The calling (builder) thread at SCHED_OTHER, kept on the loop's core
-    (:func:`maglab.rig.realtime.join_the_loops_cpu`, inherited): there it runs, and holds the
-    interpreter, only while the loop sleeps, and a stall of another core cannot stop the loop
-    on the lock; a C compiler it starts inherits both (slower to build, never in the loop's
-    way)."""
-    try:
-        if os.sched_getscheduler(0) != os.SCHED_OTHER:
-            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
-    except (AttributeError, OSError):
-        pass
 
 
 def _finite(obj):
