@@ -12,7 +12,9 @@ Which generator writes the controller:
   tracking, LQI, compensator, RST): :mod:`maglab.export.linear` from that very form;
 - the gain-scheduled PID: the PID's form with gain-affine entries and a lookup
   (:mod:`maglab.export.scheduled`);
-- MPC: OSQP's own code generation wrapped in the same API (:mod:`maglab.export.mpc`).
+- MPC: around DAQP's C library (the runtime's default QP solver; :mod:`maglab.export.daqp_mpc`,
+  ``qp_solver="daqp"``, the default) or OSQP's own code generation (``qp_solver="osqp"``),
+  wrapped in the same API (:mod:`maglab.export.mpc`).
 
 The estimator must have a ``linear_form()`` (Luenberger, steady-state Kalman, low pass,
 finite difference); the EKF/UKF and the time-varying Kalman filter are not exported.
@@ -41,8 +43,9 @@ __all__ = ["CExport", "export_c", "measurement_routing"]
 class CExport:
     """The generated files of one export.
 
-    ``files`` maps a relative path to its text (``NAME.h``, ``NAME.c``, and for MPC OSQP's
-    generated solver under ``NAME_osqp/``); ``sources`` lists the ``.c`` files to compile,
+    ``files`` maps a relative path to its text (``NAME.h``, ``NAME.c``, and for MPC DAQP's
+    C library under ``NAME_daqp/`` or OSQP's generated solver under ``NAME_osqp/``);
+    ``sources`` lists the ``.c`` files to compile,
     ``include_dirs`` the extra include directories (relative); ``kind`` is ``"linear"``,
     ``"scheduled-pid"`` or ``"mpc"``.
     """
@@ -127,7 +130,8 @@ def _estimator_initial(est):
 
 
 def export_c(controller, estimator=None, *, prefix: str = "maglab_ctrl", float32: bool = False,
-             controller_file=None, estimator_file=None) -> CExport:
+             controller_file=None, estimator_file=None, qp_solver: str | None = None
+             ) -> CExport:
     """Generate ``NAME.h``/``NAME.c`` for ``controller`` (and ``estimator``).
 
     Parameters
@@ -140,6 +144,9 @@ def export_c(controller, estimator=None, *, prefix: str = "maglab_ctrl", float32
         ``float`` instead of ``double`` everywhere.
     controller_file, estimator_file : path, optional
         The design files, hashed into the provenance comments.
+    qp_solver : str, optional
+        MPC only: ``"daqp"`` (default: DAQP's C library, double or float32) or ``"osqp"``
+        (OSQP's generated solver, double only). Refused for any other controller.
     """
     prefix = c_identifier(prefix)
     scalar = FLOAT if float32 else DOUBLE
@@ -176,14 +183,20 @@ def export_c(controller, estimator=None, *, prefix: str = "maglab_ctrl", float32
     else:
         meas = [f"y[{i}]" for i in index]
 
-    from maglab.export.mpc import is_mpc, mpc_stage
+    from maglab.export.mpc import DEFAULT_QP_EXPORT_SOLVER, is_mpc, mpc_stage
+
+    if qp_solver is not None and not is_mpc(controller):
+        raise DesignError(f"C export: --qp-solver applies to MPC only, not to the "
+                          f"{getattr(controller, 'method', type(controller).__name__)} design")
 
     extra_sources: tuple[str, ...] = ()
     include_dirs: tuple[str, ...] = ()
     defines: tuple[str, ...] = ()
     if is_mpc(controller):
         prog.kind = "mpc"
-        extra_sources, include_dirs, defines = mpc_stage(prog, controller, meas, prefix=prefix)
+        extra_sources, include_dirs, defines = mpc_stage(
+            prog, controller, meas, prefix=prefix,
+            qp_solver=qp_solver or DEFAULT_QP_EXPORT_SOLVER)
     else:
         form = controller.linear_form() if hasattr(controller, "linear_form") else None
         schedule = getattr(controller, "schedule", None)
@@ -209,6 +222,8 @@ def export_c(controller, estimator=None, *, prefix: str = "maglab_ctrl", float32
                    n_measurements=prog.n_measurements, n_inputs=prog.n_inputs, Ts=prog.Ts,
                    files=files, sources=(f"{prefix}.c",) + extra_sources,
                    include_dirs=include_dirs, measurement_names=tuple(y_names), defines=defines,
-                   struct_decl=struct_declaration(prog, prefix))
+                   struct_decl=struct_declaration(prog, prefix),
+                   info={"qp_solver": qp_solver or DEFAULT_QP_EXPORT_SOLVER} if prog.kind == "mpc"
+                   else {})
 
 

@@ -26,7 +26,8 @@ CFLAGS = ("-std=c99", "-O2", "-ffp-contract=off", "-Wall", "-Wextra", "-Werror",
 
 
 def build_flags(export) -> list[str]:
-    """:data:`CFLAGS`, without ``-Werror``/``-Wextra`` for OSQP's generated solver (not ours)."""
+    """:data:`CFLAGS`, without ``-Werror``/``-Wextra`` for the MPC's QP solver sources (OSQP's
+    generated solver, DAQP's library: not ours)."""
     if export.kind == "mpc":
         return [f for f in CFLAGS if f not in ("-Werror", "-Wextra")] + ["-Wno-unused-function"]
     return list(CFLAGS)

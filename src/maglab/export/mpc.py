@@ -46,7 +46,7 @@ import numpy as np
 
 from maglab.errors import DesignError
 
-__all__ = ["is_mpc", "mpc_stage"]
+__all__ = ["DEFAULT_QP_EXPORT_SOLVER", "QP_EXPORT_SOLVERS", "is_mpc", "mpc_stage"]
 
 _NEEDED = ("_A", "_B", "_x_op", "_u_op", "_y_op", "_Md", "_Mr", "_Wx", "_Wd", "_wr", "_Wqx",
            "_Wqd", "_wqr", "_q0", "_l0", "_u0", "_iu", "_Su", "_qp", "K_terminal", "u_min",
@@ -109,47 +109,47 @@ def _codegen(solver, prefix: str, float32: bool) -> dict[str, str]:
         shutil.rmtree(work, ignore_errors=True)
 
 
-def mpc_stage(prog, ctrl, meas, *, prefix):
-    """Add the MPC step (around OSQP's generated solver) to ``prog``; returns
+#: The QP solvers an MPC exports through (``maglab export c --qp-solver``).
+QP_EXPORT_SOLVERS = ("daqp", "osqp")
+#: The default: DAQP meets the runtime to 1e-9 in double and exports float32 (README).
+DEFAULT_QP_EXPORT_SOLVER = "daqp"
+
+
+def mpc_stage(prog, ctrl, meas, *, prefix, qp_solver: str = DEFAULT_QP_EXPORT_SOLVER):
+    """Add the MPC step to ``prog`` around the QP solver ``qp_solver`` (``"daqp"``: DAQP's C
+    library, :mod:`maglab.export.daqp_mpc`; ``"osqp"``: OSQP's generated solver); returns
     ``(extra_sources, include_dirs, defines)``."""
+    if qp_solver not in QP_EXPORT_SOLVERS:
+        raise DesignError(f"C export of MPC: --qp-solver must be one of "
+                          f"{', '.join(QP_EXPORT_SOLVERS)}, got {qp_solver!r}")
     missing = [a for a in _NEEDED if not hasattr(ctrl, a)]
     if missing:
         raise DesignError(f"C export of MPC: the MpcController lacks {missing[0]!r} (its "
                           "internals changed; update maglab.export.mpc)")
-    if prog.scalar.is_float:
-        raise DesignError(
-            "C export of MPC: --float32 is refused: OSQP's single-precision codegen cannot "
-            "reach the tolerance on this QP: its dual residual P x + q + A'y cancels terms "
-            "~1.4e3 (up to 2.4e6), so float32 rounding alone floors it near 1.6e-4 > eps_abs = "
-            "1e-4 (measured on the inteco-rig MPC + KF, N = 100: 577 of 600 solves end at "
-            "max_iter; N = 20: 76 of 600 unsolved, commands 1.2e-4 of the range off; with "
-            "eps_abs 1e-3 and 4000 iterations 3.1e-4 at best); export MPC in double"
-        )
+    if qp_solver == "osqp":
+        if prog.scalar.is_float:
+            raise DesignError(
+                "C export of MPC: --float32 with --qp-solver osqp is refused: OSQP's "
+                "single-precision codegen cannot reach the tolerance on this QP: its dual "
+                "residual P x + q + A'y cancels terms ~1.4e3 (up to 2.4e6), so float32 "
+                "rounding alone floors it near 1.6e-4 > eps_abs = 1e-4 (measured on the "
+                "inteco-rig MPC + KF, N = 100: 577 of 600 solves end at max_iter; N = 20: 76 "
+                "of 600 unsolved, commands 1.2e-4 of the range off; with eps_abs 1e-3 and "
+                "4000 iterations 3.1e-4 at best); use --qp-solver daqp (the default)"
+            )
+        solver_init, solver_body, out = _osqp_part(prog, ctrl, prefix)
+    else:
+        from maglab.export.daqp_mpc import daqp_part
+
+        solver_init, solver_body, out = daqp_part(prog, ctrl, prefix)
     s, T = prog.scalar, prog.scalar.name
     A, B = np.asarray(ctrl._A), np.asarray(ctrl._B)
     n, m = B.shape
-    nv, nc = ctrl._qp.n_variables, ctrl._qp.n_constraints
     y_op = float(np.atleast_1d(ctrl._y_op)[0])
-    solver_obj, rho0, settings, origin = _osqp_solver(ctrl)
-    files = _codegen(solver_obj, prefix, prog.scalar.is_float)
-    prog.extra_files.update(files)
-    solver = f"{prefix}_osqp_solver"
-    prog.includes += ['"osqp.h"', f'"{prefix}_osqp_workspace.h"', "<math.h>"]
-    prog.notes += ["", f"MPC: OSQP's generated solver ({prefix}_osqp/, embedded mode 2) holds",
-                   f"its workspace in the static {solver}: one MPC instance per prefix.",
-                   f"OSQP solver: {origin}; eps_abs = {settings.get('eps_abs')}, "
-                   f"max_iter = {settings.get('max_iter')}."]
     for name, a in (("mpc_A", A), ("mpc_B", B), ("mpc_x_op", ctrl._x_op),
                     ("mpc_u_op", ctrl._u_op), ("mpc_Md", ctrl._Md), ("mpc_Mr", ctrl._Mr),
-                    ("mpc_Wx", ctrl._Wx), ("mpc_Wd", ctrl._Wd), ("mpc_wr", ctrl._wr),
-                    ("mpc_l0", ctrl._l0), ("mpc_u0", ctrl._u0), ("mpc_Su", ctrl._Su),
                     ("mpc_K", ctrl.K_terminal)):
         _array(prog, name, a)
-    update_q = bool(ctrl._update_q)
-    if update_q:
-        for name, a in (("mpc_q0", ctrl._q0), ("mpc_Wqx", ctrl._Wqx), ("mpc_Wqd", ctrl._Wqd),
-                        ("mpc_wqr", ctrl._wqr)):
-            _array(prog, name, a)
     prog.fields += [f"{T} d[{n}]", f"{T} dx_prev[{n}]", f"{T} du_prev[{m}]",
                     "unsigned char has_prev"]
     prog.init += [
@@ -157,12 +157,10 @@ def mpc_stage(prog, ctrl, meas, *, prefix):
         f"{s.lit(0.0)}; }}",
         f"for (int q = 0; q < {m}; ++q) c->du_prev[q] = {s.lit(0.0)};",
         "c->has_prev = 0u;",
-        f"osqp_update_rho(&{solver}, (OSQPFloat){s.lit(rho0)});  /* reset(): rho */",
-        f"osqp_cold_start(&{solver});  /* reset(): warm start from zeros */",
-    ]
+    ] + solver_init
     lo, hi = np.asarray(ctrl.u_min, dtype=float), np.asarray(ctrl.u_max, dtype=float)
     st = prog.step
-    st.append("/* MPC (maglab.control.mpc.MpcController.step) on OSQP's generated solver */")
+    st.append(f"/* MPC (maglab.control.mpc.MpcController.step) on {qp_solver.upper()} */")
     st.append(f"{T} dx[{n}];")
     for i in range(n):
         st.append(f"dx[{i}] = {meas[i]} - mpc_x_op[{i}];")
@@ -191,42 +189,11 @@ def mpc_stage(prog, ctrl, meas, *, prefix):
         "    t[i] = acc;",
         "}",
         "if (ok) {",
-        f"    OSQPFloat lq[{nc}], uq[{nc}];",
-        f"    for (int i = 0; i < {nc}; ++i) {{",
-        f"        {T} off = mpc_wr[i] * r;",
-        f"        for (int j = 0; j < {n}; ++j)",
-        "            off += mpc_Wx[i][j] * dx[j] + mpc_Wd[i][j] * c->d[j];",
-        "        lq[i] = mpc_l0[i] + off; uq[i] = mpc_u0[i] + off;",
-        "    }",
-    ]
-    if update_q:
-        st += [
-            f"    OSQPFloat qq[{nv}];",
-            f"    for (int i = 0; i < {nv}; ++i) {{",
-            f"        {T} acc = mpc_q0[i] + mpc_wqr[i] * r;",
-            f"        for (int j = 0; j < {n}; ++j)",
-            "            acc += mpc_Wqx[i][j] * dx[j] + mpc_Wqd[i][j] * c->d[j];",
-            "        qq[i] = acc;",
-            "    }",
-            f"    osqp_update_data_vec(&{solver}, qq, lq, uq);",
-        ]
-    else:
-        st.append(f"    osqp_update_data_vec(&{solver}, OSQP_NULL, lq, uq);")
-    st += [
-        f"    osqp_solve(&{solver});",
-        "    int solved = " + f"{solver}.info->status_val == OSQP_SOLVED;",
+        "    int solved;",
         f"    {T} du[{m}];",
-        "    if (solved) {",
-        f"        for (int q = 0; q < {m}; ++q) {{",
-        f"            du[q] = ({T}){solver}.solution->x[{ctrl._iu} + q] * mpc_Su[q];",
-        "            solved = solved && isfinite(du[q]);",
-        "        }",
-        "    } else {",
-        "        int finite = 1;",
-        f"        for (int i = 0; i < {nv}; ++i)",
-        f"            finite = finite && isfinite({solver}.solution->x[i]);",
-        f"        if (!finite) osqp_cold_start(&{solver});",
-        "    }",
+    ]
+    st += ["    " + line for line in solver_body]
+    st += [
         "    if (!solved) {  /* the LQ law around the target (maglab's fallback) */",
         f"        for (int q = 0; q < {m}; ++q) {{",
         f"            {T} acc = {s.lit(0.0)};",
@@ -246,20 +213,82 @@ def mpc_stage(prog, ctrl, meas, *, prefix):
         if math.isfinite(lo[q]):
             expr = f"(uu[{q}] < {s.lit(lo[q])} ? {s.lit(lo[q])} : {expr})"
         st.append(f"const {T} u{q} = {expr};")
-    st += [
-        "if (ok) {",
-        f"    for (int i = 0; i < {n}; ++i) c->dx_prev[i] = dx[i];",
-        f"    for (int q = 0; q < {m}; ++q) c->du_prev[q] = (q == 0 ? u0 : uu[q]) - mpc_u_op[q];"
-        if m == 1 else
-        "    /* u - u_op of the clipped inputs */",
-        "    c->has_prev = 1u;",
-        "} else {",
-        "    c->has_prev = 0u;",
+    st.append("if (ok) {")
+    st.append(f"    for (int i = 0; i < {n}; ++i) c->dx_prev[i] = dx[i];")
+    st += [f"    c->du_prev[{q}] = u{q} - mpc_u_op[{q}];" for q in range(m)]
+    st += ["    c->has_prev = 1u;", "} else {", "    c->has_prev = 0u;", "}"]
+    return out
+
+
+def _affine_rows(prog, ctrl, rows, names):
+    """Constants ``names = (Wx, Wd, wr)`` of the rows ``rows`` of the bound offsets."""
+    for name, a in zip(names, (np.asarray(ctrl._Wx)[rows], np.asarray(ctrl._Wd)[rows],
+                               np.asarray(ctrl._wr)[rows]), strict=True):
+        _array(prog, name, a)
+
+
+def _osqp_part(prog, ctrl, prefix):
+    """OSQP's generated solver: ``(init lines, step body, (sources, includes, defines))``;
+    the body sets ``solved`` and ``du``."""
+    s, T = prog.scalar, prog.scalar.name
+    n, m = np.asarray(ctrl._B).shape
+    nv, nc = ctrl._qp.n_variables, ctrl._qp.n_constraints
+    solver_obj, rho0, settings, origin = _osqp_solver(ctrl)
+    files = _codegen(solver_obj, prefix, prog.scalar.is_float)
+    prog.extra_files.update(files)
+    solver = f"{prefix}_osqp_solver"
+    prog.includes += ['"osqp.h"', f'"{prefix}_osqp_workspace.h"', "<math.h>"]
+    prog.notes += ["", f"MPC: OSQP's generated solver ({prefix}_osqp/, embedded mode 2) holds",
+                   f"its workspace in the static {solver}: one MPC instance per prefix.",
+                   f"OSQP solver: {origin}; eps_abs = {settings.get('eps_abs')}, "
+                   f"max_iter = {settings.get('max_iter')}."]
+    for name, a in (("mpc_Wx", ctrl._Wx), ("mpc_Wd", ctrl._Wd), ("mpc_wr", ctrl._wr),
+                    ("mpc_l0", ctrl._l0), ("mpc_u0", ctrl._u0), ("mpc_Su", ctrl._Su)):
+        _array(prog, name, a)
+    update_q = bool(ctrl._update_q)
+    if update_q:
+        for name, a in (("mpc_q0", ctrl._q0), ("mpc_Wqx", ctrl._Wqx), ("mpc_Wqd", ctrl._Wqd),
+                        ("mpc_wqr", ctrl._wqr)):
+            _array(prog, name, a)
+    init = [f"osqp_update_rho(&{solver}, (OSQPFloat){s.lit(rho0)});  /* reset(): rho */",
+            f"osqp_cold_start(&{solver});  /* reset(): warm start from zeros */"]
+    body = [
+        f"OSQPFloat lq[{nc}], uq[{nc}];",
+        f"for (int i = 0; i < {nc}; ++i) {{",
+        f"    {T} off = mpc_wr[i] * r;",
+        f"    for (int j = 0; j < {n}; ++j)",
+        "        off += mpc_Wx[i][j] * dx[j] + mpc_Wd[i][j] * c->d[j];",
+        "    lq[i] = mpc_l0[i] + off; uq[i] = mpc_u0[i] + off;",
         "}",
     ]
-    if m > 1:
-        idx = st.index("    /* u - u_op of the clipped inputs */")
-        st[idx:idx + 1] = [f"    c->du_prev[{q}] = u{q} - mpc_u_op[{q}];" for q in range(m)]
+    if update_q:
+        body += [
+            f"OSQPFloat qq[{nv}];",
+            f"for (int i = 0; i < {nv}; ++i) {{",
+            f"    {T} acc = mpc_q0[i] + mpc_wqr[i] * r;",
+            f"    for (int j = 0; j < {n}; ++j)",
+            "        acc += mpc_Wqx[i][j] * dx[j] + mpc_Wqd[i][j] * c->d[j];",
+            "    qq[i] = acc;",
+            "}",
+            f"osqp_update_data_vec(&{solver}, qq, lq, uq);",
+        ]
+    else:
+        body.append(f"osqp_update_data_vec(&{solver}, OSQP_NULL, lq, uq);")
+    body += [
+        f"osqp_solve(&{solver});",
+        f"solved = {solver}.info->status_val == OSQP_SOLVED;",
+        "if (solved) {",
+        f"    for (int q = 0; q < {m}; ++q) {{",
+        f"        du[q] = ({T}){solver}.solution->x[{ctrl._iu} + q] * mpc_Su[q];",
+        "        solved = solved && isfinite(du[q]);",
+        "    }",
+        "} else {",
+        "    int finite = 1;",
+        f"    for (int i = 0; i < {nv}; ++i)",
+        f"        finite = finite && isfinite({solver}.solution->x[i]);",
+        f"    if (!finite) osqp_cold_start(&{solver});",
+        "}",
+    ]
     srcs = tuple(sorted(k for k in files if k.endswith(".c")))
     incs = (f"{prefix}_osqp", f"{prefix}_osqp/inc/public", f"{prefix}_osqp/inc/private")
-    return srcs, incs, ()
+    return init, body, (srcs, incs, ())

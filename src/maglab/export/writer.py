@@ -59,7 +59,7 @@ def source_text(prog: CProgram, prefix: str) -> str:
                      + ["", "Build with -ffp-contract=off (no fused multiply-adds) to keep the",
                         "rounding of maglab's runtime."] + prog.notes)
     lines += [f'#include "{prefix}.h"']
-    lines += [f"#include {inc}" for inc in prog.includes]
+    lines += [f"#include {inc}" for inc in dict.fromkeys(prog.includes)]
     lines.append("")
     if prog.constants:
         lines += prog.constants + [""]
