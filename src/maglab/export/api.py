@@ -46,7 +46,9 @@ class CExport:
     ``files`` maps a relative path to its text (``NAME.h``, ``NAME.c``, and for MPC DAQP's
     C library under ``NAME_daqp/`` or OSQP's generated solver under ``NAME_osqp/``);
     ``sources`` lists the ``.c`` files to compile,
-    ``include_dirs`` the extra include directories (relative); ``kind`` is ``"linear"``,
+    ``include_dirs`` the extra include directories (relative); ``library_sources`` the
+    subset of ``sources`` that does not depend on the design (DAQP's library: its objects
+    are cached, :mod:`maglab.export.objcache`); ``kind`` is ``"linear"``,
     ``"scheduled-pid"`` or ``"mpc"``.
     """
 
@@ -62,6 +64,7 @@ class CExport:
     measurement_names: tuple[str, ...] = ()
     defines: tuple[str, ...] = ()
     struct_decl: str = ""
+    library_sources: tuple[str, ...] = ()
     info: dict = field(default_factory=dict)
 
     def write(self, out_dir) -> list[Path]:
@@ -222,6 +225,7 @@ def export_c(controller, estimator=None, *, prefix: str = "maglab_ctrl", float32
                    n_measurements=prog.n_measurements, n_inputs=prog.n_inputs, Ts=prog.Ts,
                    files=files, sources=(f"{prefix}.c",) + extra_sources,
                    include_dirs=include_dirs, measurement_names=tuple(y_names), defines=defines,
+                   library_sources=tuple(x for x in extra_sources if f"{prefix}_daqp/" in x),
                    struct_decl=struct_declaration(prog, prefix),
                    info={"qp_solver": qp_solver or DEFAULT_QP_EXPORT_SOLVER} if prog.kind == "mpc"
                    else {})

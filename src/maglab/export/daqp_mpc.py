@@ -28,8 +28,9 @@ Limits: DAQP's workspace is file-static in ``NAME.c`` (one MPC instance per pref
 OSQP's generated solver). The polish decides the rank of its KKT matrix from the pivots of
 its LU factorization (NumPy: from its singular values), so the two can differ only on a
 numerically singular active set. ``float32`` compiles DAQP with ``DAQP_SINGLE_PRECISION``;
-its tolerances below float32's resolution are raised to it (``_FLOAT32_FLOORS``: the runtime's
-``primal_tol = 1e-10`` cannot be met by float rounding).
+its primal tolerance is raised to float32's resolution (``_FLOAT32_FLOORS``: the runtime's
+``primal_tol = 1e-10`` cannot be met by float rounding), and a QP too ill-conditioned for
+float32 is refused (:data:`FLOAT32_MAX_COND`, measured).
 """
 
 from __future__ import annotations
@@ -41,16 +42,20 @@ import numpy as np
 
 from maglab.errors import DesignError
 
-__all__ = ["DAQP_SOURCE_VERSION", "daqp_part", "daqp_sources"]
+__all__ = ["DAQP_SOURCE_VERSION", "FLOAT32_MAX_COND", "daqp_part", "daqp_sources"]
 
 _SOURCES = Path(__file__).with_name("daqp_c")
 #: The ``daqp`` release whose C sources are vendored (``daqp_c/``).
 DAQP_SOURCE_VERSION = "0.11.0"
-#: float32 floors of DAQP's tolerances (float32 resolution ~6e-8 relative; a violation
-#: test below it compares rounding noise)
-_FLOAT32_FLOORS = {"primal_tol": 1e-5, "zero_tol": 1e-7, "progress_tol": 1e-7,
-                   "dual_tol": 1e-7, "pivot_tol": 1e-5, "sing_tol": 1e-5,
-                   "refactor_tol": 1e-5}
+#: float32 floor of DAQP's primal tolerance (the runtime's 1e-10 is below float32's
+#: resolution, ~6e-8 relative: a violation test there compares rounding noise)
+_FLOAT32_FLOORS = {"primal_tol": 1e-5}
+#: float32 is refused above this condition number of the condensed Hessian. Measured on the
+#: inteco-rig MPC + KF (Nc = 10, 600 samples of the square run, against the double runtime):
+#: N = 10 / 20 / 30 (cond 4.3 / 61 / 353): 7.8e-5 / 5.8e-5 / 7.5e-5 of the command range
+#: (criterion 1e-4); N = 50 (cond 4.6e3): 1.9e-4; N = 100 (cond 5.1e5): DAQP cycles to its
+#: iteration limit from the first (cold) solve, 0.25 of the range off.
+FLOAT32_MAX_COND = 1e3
 _UPDATE_ALL = "DAQP_UPDATE_Rinv | DAQP_UPDATE_M | DAQP_UPDATE_v | DAQP_UPDATE_d | " \
               "DAQP_UPDATE_sense"
 _SOFT = 8  # DAQP_SOFT
@@ -125,6 +130,14 @@ def daqp_part(prog, ctrl, prefix):
     ntot = nu + nsl  # DAQP: variables + soft constraints
     settings = dict(settings)
     if s.is_float:
+        cond = float(np.linalg.cond(H))
+        if cond > FLOAT32_MAX_COND:
+            raise DesignError(
+                f"C export of MPC: --float32 is refused for this design: its condensed "
+                f"Hessian's condition number {cond:.3g} exceeds {FLOAT32_MAX_COND:g} (N = "
+                f"{qp.N}, Nc = {qp.Nc}); DAQP in float32 then misses 1e-4 of the command "
+                "range (measured: N = 50, cond 4.6e3: 1.9e-4; N = 100: it cycles); export in "
+                "double or design a shorter horizon (N <= 30 at Nc = 10 on the inteco rig)")
         for key, floor in _FLOAT32_FLOORS.items():
             settings[key] = max(float(settings.get(key, 0.0)), floor)
     Wbx, Wbd, wbr, bl0, bu0 = _rows(ctrl, nu, nsl)

@@ -18,7 +18,8 @@ import numpy as np
 
 from maglab.errors import MaglabError, ParameterError
 
-__all__ = ["CFLAGS", "HostController", "build_host", "c_compiler", "compile_many", "compile_shared"]
+__all__ = ["CFLAGS", "HostController", "build_host", "c_compiler", "compile_many", "compile_shared",
+           "library_objects"]
 
 #: Flags of every build of an export (host and targets add their own).
 CFLAGS = ("-std=c99", "-O2", "-ffp-contract=off", "-Wall", "-Wextra", "-Werror",
@@ -31,6 +32,18 @@ def build_flags(export) -> list[str]:
     if export.kind == "mpc":
         return [f for f in CFLAGS if f not in ("-Werror", "-Wextra")] + ["-Wno-unused-function"]
     return list(CFLAGS)
+
+
+def library_objects(export, work: Path, compiler: str, flags) -> list[Path]:
+    """The cached objects of ``export.library_sources`` (written under ``work``) for
+    ``compiler flags`` (:mod:`maglab.export.objcache`)."""
+    if not export.library_sources:
+        return []
+    from maglab.export.objcache import cached_objects
+
+    headers = sorted(p for d in export.include_dirs for p in (work / d).glob("*.h"))
+    return cached_objects(compiler, flags, [work / s for s in export.library_sources],
+                          headers=headers)
 
 
 def c_compiler() -> str:
@@ -58,10 +71,14 @@ def compile_shared(export, out_dir=None, *, extra_cflags=()) -> Path:
     work = Path(out_dir) if out_dir is not None else Path(tempfile.mkdtemp(prefix="maglab-c-"))
     export.write(work)
     lib = _fresh_library_path(work, export.prefix)
-    cmd = [c_compiler(), *build_flags(export), *extra_cflags, "-fPIC", "-shared", "-o", str(lib)]
-    cmd += [f"-I{work / d}" for d in export.include_dirs] + [f"-I{work}"]
-    cmd += [f"-D{d}" for d in export.defines]
-    cmd += [str(work / s) for s in export.sources] + ["-lm"]
+    cc = c_compiler()
+    flags = [*build_flags(export), *extra_cflags, "-fPIC"]
+    flags += [f"-I{work / d}" for d in export.include_dirs] + [f"-I{work}"]
+    flags += [f"-D{d}" for d in export.defines]
+    objs = library_objects(export, work, cc, flags)
+    cmd = [cc, *flags, "-shared", "-o", str(lib)]
+    cmd += [str(work / s) for s in export.sources if s not in export.library_sources]
+    cmd += [str(o) for o in objs] + ["-lm"]
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
         raise MaglabError(f"C export: the C compiler failed on {export.prefix}.c:\n"

@@ -335,14 +335,19 @@ def run_on_target(export, Y, R, *, target: str, work_dir=None, timeout: float = 
                .replace("@DOUBLE@", "1" if double else "0"))
     (work / "harness.c").write_text(harness)
     elf = work / f"{export.prefix}-{target}.elf"
-    from maglab.export.host import build_flags
+    from maglab.export.host import build_flags, library_objects
 
     flags = [f for f in build_flags(export) if f != "-O2"] + list(t.cflags) + list(extra_cflags)
-    srcs = [str(work / s) for s in export.sources] + [str(work / "harness.c")]
     incs = [f"-I{work}"] + [f"-I{work / d}" for d in export.include_dirs]
     defs = [f"-D{d}" for d in export.defines]
+    sections = ["-ffunction-sections", "-fdata-sections"]
+    objs = library_objects(export, work, t.compiler, [*flags, *sections, *incs, *defs])
+    srcs = [str(work / s) for s in export.sources if s not in export.library_sources]
+    srcs += [str(work / "harness.c")] + [str(o) for o in objs]
     if target == "avr":
         cmd = [t.compiler, *flags, *incs, *defs, *srcs, "-o", str(elf), "-lm"]
+        if export.library_sources:  # DAQP's unused entry points out of the 32 KiB of flash
+            cmd[1:1] = [*sections, "-Wl,--gc-sections"]
     else:
         (work / "startup.c").write_text(_STARTUP)
         (work / "mps2.ld").write_text(_LINKER)
@@ -410,7 +415,7 @@ def footprint(export, *, target: str, work_dir=None) -> Footprint:
     missing = [tool for tool in (TARGETS[target].compiler,) if shutil.which(tool) is None]
     if missing:
         raise MaglabError(f"target {target}: {missing[0]} not installed")
-    from maglab.export.host import build_flags
+    from maglab.export.host import build_flags, library_objects
 
     t = TARGETS[target]
     work = Path(work_dir) if work_dir is not None else Path(tempfile.mkdtemp(prefix="maglab-f-"))
@@ -420,11 +425,15 @@ def footprint(export, *, target: str, work_dir=None) -> Footprint:
     size_tool = "avr-size" if target == "avr" else "arm-none-eabi-size"
     totals = {"text": 0, "data": 0, "bss": 0}
     stack = 0
-    for i, src in enumerate(export.sources):
+    defs = [f"-D{d}" for d in export.defines]
+    fp_flags = [*flags, *incs, *defs, "-fstack-usage", "-ffunction-sections", "-fdata-sections"]
+    objs = library_objects(export, work, t.compiler, fp_flags)
+    for i, src in enumerate(s for s in export.sources if s not in export.library_sources):
         obj = work / f"fp{i}.o"
-        _run([t.compiler, *flags, *incs, *[f"-D{d}" for d in export.defines], "-fstack-usage",
-              "-ffunction-sections", "-fdata-sections", "-c", str(work / src), "-o", str(obj)],
+        _run([t.compiler, *fp_flags, "-c", str(work / src), "-o", str(obj)],
              timeout=300, what=f"{t.compiler} ({target})")
+        objs.append(obj)
+    for obj in objs:
         for k, v in _sizes(obj, size_tool).items():
             totals[k] += v
         su = obj.with_suffix(".su")
