@@ -262,25 +262,75 @@ def test_estimators_that_are_not_affine_are_refused():
         export_c(design_controller("lqi", plant), design_estimator("ekf", plant))
 
 
-def test_mpc_through_osqp_codegen(tmp_path):
-    """MPC + KF: OSQP's generated solver with maglab's step around it. The ADMM iterates
-    depend on rounding, so the criterion is the solver's accuracy: within 1e-3 of the command
-    range (measured 4.5e-5 on this run, eps_abs = 1e-4 in the scaled QP; with the mpc
-    branch's DAQP default, exported through an OSQP solver on the same QP: 5.2e-5)."""
+@pytest.fixture(scope="module")
+def mpc_kf_run():
+    """The inteco-rig MPC + KF (its default design: N = 100, Nc = 10, DAQP at runtime) and
+    0.6 s of its own closed-loop run (the square reference: the input bounds are active)."""
     plant = get_plant("inteco-rig")
     ctrl, est = design_controller("mpc", plant), design_estimator("kf", plant)
     Y, R = _own_run(plant, ctrl, est, duration=0.6)
+    return ctrl, est, Y, R
+
+
+def test_mpc_through_daqp(tmp_path, mpc_kf_run):
+    """MPC + KF through DAQP's C library (the default): the runtime's QP (condensed, soft
+    state rows, DAQP's warm start and maglab's polish) solved by the same C code, so the
+    commands are the runtime's to 1e-9 relative (measured 8.8e-12 on this run); DAQP's
+    licence travels with its sources; float32 is refused with its measured reason at this
+    horizon (cond 5.1e5: DAQP cycles in float32)."""
+    from maglab.errors import DesignError
+
+    ctrl, est, Y, R = mpc_kf_run
     ex = export_c(ctrl, est, prefix="mpc_kf")
+    assert ex.kind == "mpc" and ex.info["qp_solver"] == "daqp"
+    assert "MIT License" in ex.files["mpc_kf_daqp/LICENSE"]
+    assert "daqp_solve(&res, &mpc_kf_daqp_work);" in ex.files["mpc_kf.c"]
+    assert set(ex.library_sources) <= set(ex.sources) and len(ex.library_sources) >= 5
+    host = HostController(ex, compile_shared(ex, tmp_path))
+    up = python_commands(ctrl, est, Y, R)
+    assert np.any(up >= ctrl.u_max) and np.any(up <= ctrl.u_min)  # constraints active
+    err, _ = _rel_error(host.run(Y, R), up, ctrl)
+    assert err <= 1e-9, err
+    with pytest.raises(DesignError, match="float32 is refused.*condition number"):
+        export_c(ctrl, est, prefix="mpc_f", float32=True)
+
+
+def test_mpc_float32_through_daqp(tmp_path):
+    """float32 MPC + KF (N = 20, Nc = 10: DAQP compiled with DAQP_SINGLE_PRECISION) within
+    1e-4 of the command range of the double runtime (measured 5.8e-5)."""
+    plant = get_plant("inteco-rig")
+    ctrl = design_controller("mpc", plant, horizon=20, control_horizon=10)
+    est = design_estimator("kf", plant)
+    Y, R = _own_run(plant, ctrl, est, duration=0.6)
+    ex = export_c(ctrl, est, prefix="mpc_f", float32=True)
+    assert ex.defines == ("DAQP_SINGLE_PRECISION",)
+    host = HostController(ex, compile_shared(ex, tmp_path))
+    up = python_commands(ctrl, est, Y, R)
+    span = float(np.max(ctrl.u_max - ctrl.u_min))
+    assert np.any(up >= ctrl.u_max) and np.any(up <= ctrl.u_min)
+    assert np.max(np.abs(host.run(Y, R) - up)) <= 1e-4 * span
+
+
+def test_mpc_through_osqp_codegen_stays_selectable(tmp_path, mpc_kf_run):
+    """``qp_solver="osqp"``: OSQP's generated solver with maglab's step around it, set up on
+    the controller's very QP. The ADMM iterates depend on rounding, so the criterion is the
+    solver's accuracy: within 1e-3 of the command range (measured 5.2e-5, eps_abs = 1e-4
+    in the scaled QP); float32 stays refused there (OSQP's dual-residual floor)."""
+    from maglab.errors import DesignError
+
+    ctrl, est, Y, R = mpc_kf_run
+    ex = export_c(ctrl, est, prefix="mpc_kf", qp_solver="osqp")
     assert ex.kind == "mpc" and any(k.endswith("mpc_kf_osqp_workspace.c") for k in ex.files)
     assert "osqp_solve(&mpc_kf_osqp_solver);" in ex.files["mpc_kf.c"]
     host = HostController(ex, compile_shared(ex, tmp_path))
     up = python_commands(ctrl, est, Y, R)
-    assert np.any(up >= ctrl.u_max) or np.any(up <= ctrl.u_min)  # constraints active
     assert np.max(np.abs(host.run(Y, R) - up)) <= 1e-3 * float(np.max(ctrl.u_max - ctrl.u_min))
-    from maglab.errors import DesignError
-
-    with pytest.raises(DesignError, match="float32 is refused: OSQP.*dual residual"):
-        export_c(ctrl, est, prefix="mpc_f", float32=True)
+    with pytest.raises(DesignError, match="float32 with --qp-solver osqp is refused.*dual"):
+        export_c(ctrl, est, prefix="mpc_f", float32=True, qp_solver="osqp")
+    with pytest.raises(DesignError, match="--qp-solver must be one of daqp, osqp"):
+        export_c(ctrl, est, prefix="mpc_q", qp_solver="quadprog")
+    with pytest.raises(DesignError, match="applies to MPC only"):
+        export_c(design_controller("lqi", get_plant("inteco-rig")), qp_solver="daqp")
 
 
 def test_no_global_state_and_no_dynamic_memory(tmp_path):

@@ -42,6 +42,9 @@ def register(app: typer.Typer, console) -> None:
         = "maglab_ctrl",
         float32: Annotated[bool, typer.Option("--float32",
                                               help="float instead of double.")] = False,
+        qp_solver: Annotated[str | None, typer.Option(
+            "--qp-solver", help="MPC only: daqp (default: DAQP's C library, double or "
+            "float32) or osqp (OSQP's generated solver, double).")] = None,
         as_json: Annotated[bool, typer.Option("--json", help="JSON on stdout.")] = False,
     ) -> None:
         """Write DIR/NAME.h and DIR/NAME.c: NAME_init and NAME_step computing what maglab's
@@ -51,8 +54,14 @@ def register(app: typer.Typer, console) -> None:
         t0 = time.perf_counter()
         ctrl = _design(controller, "controller")
         est = _design(estimator, "estimator") if estimator is not None else None
+        if qp_solver is not None:
+            from maglab.export.mpc import QP_EXPORT_SOLVERS
+
+            if qp_solver not in QP_EXPORT_SOLVERS:
+                raise ParameterError(f"--qp-solver must be one of "
+                                     f"{', '.join(QP_EXPORT_SOLVERS)}, got {qp_solver!r}")
         result = export_c(ctrl, est, prefix=prefix, float32=float32, controller_file=controller,
-                          estimator_file=estimator)
+                          estimator_file=estimator, qp_solver=qp_solver)
         inputs = {Path(p).resolve() for p in (controller, estimator) if p is not None}
         targets = {(Path(out) / rel).resolve() for rel in result.files}
         clash = inputs & targets
@@ -68,6 +77,7 @@ def register(app: typer.Typer, console) -> None:
             "sources": [str(Path(out) / s) for s in result.sources],
             "include_dirs": [str(Path(out) / d) for d in result.include_dirs],
             "defines": list(result.defines),
+            "qp_solver": result.info.get("qp_solver"),
             "files": [str(p) for p in written if p.suffix in (".h", ".c")
                       and p.parent == Path(out)],
             "n_files": len(written), "export_s": elapsed,

@@ -11,7 +11,7 @@ Starting state: ``NAME_init`` and then the estimate and the previous input set t
 start (``x0``, ``u_init``), as the runtime's :meth:`~maglab.rig.stepper.Stepper.reset`.
 
 Online changes (gains, another design, a redesign): the new design is exported and compiled
-into a library of its own (a new prefix, so an MPC's static OSQP workspace is its own) by
+into a library of its own (a new prefix, so an MPC's static DAQP workspace is its own) by
 :meth:`CStepper.prepare`, off the loop's thread and at the ordinary scheduling policy; the
 loop then only swaps the loaded step in. The swap is bumpless as the runtime's: the estimate
 and the previous input carry over; for a controller with a linear form the new states are
@@ -110,7 +110,8 @@ class CStepper:
     # ------------------------------------------------------------ the module
     def prepare(self, controller) -> _Module:
         """Export, compile and load ``controller`` with the run's estimator (seconds for an
-        MPC: OSQP's code generation): the slow part of a change, done off the loop."""
+        MPC: the first build compiles DAQP's library, later ones reuse its cached
+        objects): the slow part of a change, done off the loop."""
         check_rig_design(controller, self.estimator)
         prefix = f"maglab_rig{next(self._serial)}"
         with ordinary_priority():
