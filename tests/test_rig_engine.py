@@ -127,3 +127,27 @@ def test_every_engine_keeps_the_loops_step_interface(plant, engine):
         assert s.controller is other
     finally:
         s.close()
+
+
+def test_c_engine_runs_mpc_through_daqp(plant):
+    """MPC + KF on the C engine: the DAQP export (not OSQP's codegen), the runtime's commands
+    and estimates to 1e-9 (the QP solved by the same C library; the saturating reference step
+    makes the input bounds active)."""
+    c, e = build_designs(plant, controller="mpc", estimator="kf")
+    c2, e2 = build_designs(plant, controller="mpc", estimator="kf")  # (DAQP's model: no copy)
+    op = equilibrium(plant, position=0.010)
+    rt = make_step(plant, c2, e2, x0=op.x, u_init=op.u)
+    cs = C_ENGINE.make(plant, c, e, x0=op.x, u_init=op.u)
+    try:
+        assert cs.kind == "c-mpc" and cs._mod.host.export.info["qp_solver"] == "daqp"
+        ys, refs = _inputs(op, n=200)
+        saturated = 0
+        for y, r in zip(ys, refs, strict=True):
+            u_c = cs.step(y, r).copy()
+            u_r = rt.step(y, r)
+            np.testing.assert_allclose(u_c, u_r, rtol=0, atol=1e-9)
+            np.testing.assert_allclose(cs.x_hat, rt.x_hat, rtol=1e-9, atol=1e-12)
+            saturated += int(u_r[0] in (0.0, 1.0))
+        assert saturated > 0
+    finally:
+        cs.close()
