@@ -25,7 +25,7 @@ import numpy as np
 
 from maglab.experiments.designs import design_controller, design_estimator
 from maglab.export import export_c, measurement_routing
-from maglab.export.host import CFLAGS, c_compiler, compile_shared
+from maglab.export.host import c_compiler, compile_shared
 from maglab.export.reference import python_commands
 from maglab.export.targets import missing_tools, run_on_target
 from maglab.plants import get_plant
@@ -55,6 +55,59 @@ int main(void)
     clock_gettime(CLOCK_MONOTONIC, &b);
     printf("%.3f %g\n", ((b.tv_sec - a.tv_sec) * 1e9 + (b.tv_nsec - a.tv_nsec)) / reps, sink);
     return 0;
+}
+"""
+
+#: one step timed at a time: the mean, the 99.9th percentile and the worst step (the MPC's
+#: host step against the rig's 1 ms). @SETUP@/@STEP@: the export's step, or (the limit)
+#: DAQP's update + solve alone on the runtime's recorded QP vectors
+_STEP_TIMER = r"""
+#define _POSIX_C_SOURCE 199309L
+#include <stdio.h>
+#include <stdlib.h>
+#include <time.h>
+#include "@INCLUDE@"
+#include "inputs.h"
+static const double Y_IN[K_STEPS][N_Y] = Y_DATA;
+static const double R_IN[K_STEPS] = R_DATA;
+@EXTRA@
+static double times[@REPS@];
+static int cmp(const void *a, const void *b)
+{ const double x = *(const double *)a, y = *(const double *)b; return (x > y) - (x < y); }
+int main(void)
+{
+    @P@_t c; @P@_init(&c);
+    double u[4] = {0}, sink = 0.0, total = 0.0;
+    struct timespec a, b;
+    for (long k = 0; k < @REPS@L; ++k) {
+        const int i = (int)(k % K_STEPS);
+        if (i == 0) @P@_init(&c);
+        clock_gettime(CLOCK_MONOTONIC, &a);
+        @STEP@;
+        clock_gettime(CLOCK_MONOTONIC, &b);
+        times[k] = (b.tv_sec - a.tv_sec) * 1e9 + (b.tv_nsec - a.tv_nsec);
+        total += times[k]; sink += u[0];
+    }
+    qsort(times, @REPS@, sizeof times[0], cmp);
+    printf("%.3f %.3f %.3f %g\n", total / @REPS@L, times[(long)(0.999 * (@REPS@ - 1))],
+           times[@REPS@ - 1], sink);
+    return 0;
+}
+"""
+
+#: the limit's step: DAQP's update and solve on the recorded vectors (NAME.c included for its
+#: static workspace), as the export's step runs them
+_LIMIT_STEP = r"""
+{
+    for (int j = 0; j < NU; ++j) @D@_f[j] = QF[i][j];
+    for (int j = 0; j < NCON; ++j) { @D@_bu[j] = QBU[i][j]; @D@_bl[j] = QBL[i][j]; }
+    int mask = DAQP_UPDATE_v | DAQP_UPDATE_d;
+    if (@D@_cold) mask |= DAQP_UPDATE_sense;
+    (void)daqp_update_ldp(mask, &@D@_work, &@D@_qp);
+    DAQPResult res; res.x = @D@_x; res.lam = @D@_lam_out;
+    daqp_solve(&res, &@D@_work);
+    @D@_cold = !(res.exitflag == 1 || res.exitflag == 2);
+    u[0] = @D@_x[0];
 }
 """
 
@@ -111,12 +164,118 @@ def _native_ns(ex, Y, R, work: Path, *, hand=None) -> float:
     (work / "timer.c").write_text(_TIMER.replace("@P@", ex.prefix).replace("@CALL@", call)
                                   .replace("@EXTRA@", extra))
     exe = work / ("hand" if hand else "timer")
-    subprocess.run([c_compiler(), *CFLAGS, "-Wno-unused-function", f"-I{work}",
-                    str(work / "timer.c"), *[str(work / s) for s in ex.sources], "-o", str(exe),
-                    "-lm"], check=True)
+    _build(ex, work, work / "timer.c", exe)
     best = min(float(subprocess.run([str(exe)], capture_output=True, text=True,
                                     check=True).stdout.split()[0]) for _ in range(3))
     return best
+
+
+def _build(ex, work: Path, main_c: Path, exe: Path, *, own=None) -> None:
+    """``main_c`` linked with the export (its solver's include folders, defines and cached
+    library objects: the flags of ``compile_shared``); ``own``: the export's own sources to
+    compile (default all but the library's)."""
+    from maglab.export.host import build_flags, library_objects
+
+    cc = c_compiler()
+    flags = [*build_flags(ex), "-Wno-unused-function", f"-I{work}"]
+    flags += [f"-I{work / d}" for d in ex.include_dirs] + [f"-D{d}" for d in ex.defines]
+    objs = library_objects(ex, work, cc, flags)
+    if own is None:
+        own = [str(work / s) for s in ex.sources if s not in ex.library_sources]
+    subprocess.run([cc, *flags, str(main_c), *own, *map(str, objs), "-o", str(exe), "-lm"],
+                   check=True)
+
+
+def _step_times(ex, Y, R, work: Path, *, reps: int, qps=None) -> tuple[float, ...]:
+    """``(mean, p99.9, worst)`` ns of one ``NAME_step`` over ``reps`` steps cycling the record
+    (``NAME_init`` at each pass), timed one step at a time in a native loop; with ``qps``
+    (DAQP's ``f, bu, bl`` per sample of the runtime, :func:`_runtime_times`) the limit
+    instead: DAQP's update and solve alone on them."""
+    ex.write(work)
+    (work / "inputs.h").write_text(_inputs(Y, R))
+    text = _STEP_TIMER.replace("@REPS@", str(int(reps)))
+    if qps is None:
+        text = text.replace("@INCLUDE@", f"{ex.prefix}.h").replace("@EXTRA@", "")
+        text = text.replace("@STEP@", f"{ex.prefix}_step(&c, Y_IN[i], R_IN[i], u)")
+        own = None
+    else:
+        F, BU, BL = qps
+        extra = (f"#define NU {F.shape[1]}\n#define NCON {BU.shape[1]}\n"
+                 f"static const double QF[K_STEPS][NU] = {_c_list(F)};\n"
+                 f"static const double QBU[K_STEPS][NCON] = {_c_list(BU)};\n"
+                 f"static const double QBL[K_STEPS][NCON] = {_c_list(BL)};\n")
+        text = text.replace("@INCLUDE@", f"{ex.prefix}.c").replace("@EXTRA@", extra)
+        text = text.replace("@STEP@", _LIMIT_STEP.replace("@D@", f"{ex.prefix}_daqp"))
+        own = []
+    text = text.replace("@P@", ex.prefix)
+    (work / "steps.c").write_text(text)
+    exe = work / "steps"
+    _build(ex, work, work / "steps.c", exe, own=own)
+    runs = [subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout.split()
+            for _ in range(3)]
+    best = min(runs, key=lambda w: float(w[0]))
+    return float(best[0]), float(best[1]), float(best[2])
+
+
+def _runtime_times(ctrl, est, Y, R):
+    """maglab's Python runtime on the record: ``(mean step [s], worst step [s], qps)`` with
+    ``qps = (f, bu, bl)``: the QP of every step in DAQP's layout (for the limit)."""
+    from maglab.export.api import _estimator_initial
+
+    _, _, _, index = measurement_routing(ctrl, est)
+    ctrl.reset()
+    _, u_prev = _estimator_initial(est)
+    qp = ctrl._qp
+    nu, nsl = qp.Nc * qp.m, qp.N * qp.ns
+    steps, F, BU, BL = [], [], [], []
+    for k in range(len(R)):
+        a = time.perf_counter()
+        xh = est.update(np.asarray(Y[k], dtype=float), u_prev)
+        u_prev = np.array(ctrl.step(xh[index], float(R[k])))
+        steps.append(time.perf_counter() - a)
+        p = ctrl.qp_problem(xh[index], float(R[k]))  # the QP that step solved
+        F.append(p["q"][:nu])
+        BU.append(np.concatenate([p["u"][:nu], p["u"][nu + nsl:nu + 2 * nsl]]))
+        BL.append(np.concatenate([p["l"][:nu], p["l"][nu:nu + nsl]]))
+    return float(np.mean(steps)), float(np.max(steps)), tuple(map(np.array, (F, BU, BL)))
+
+
+def _mpc_host(plant, args, tmp: Path) -> None:
+    """Host step of the MPC + KF: the DAQP export (native loop and through cffi, the rig
+    loop's path), the OSQP-codegen export, maglab's Python runtime (DAQP backend) and, as the
+    limit, DAQP's own solve time inside that runtime (its C timer): the QP alone."""
+    from maglab.export.host import HostController
+
+    print("\nhost step MPC + KF (inteco rig, Nc = 10, 1000 samples of the square run):")
+    for N in (int(v) for v in args.mpc_horizons.split(",") if v.strip()):
+        opts = {} if N == 100 else {"horizon": N, "control_horizon": min(N, 10)}
+        ctrl, est = design_controller("mpc", plant, **opts), design_estimator("kf", plant)
+        Y, R = _record(plant, ctrl, est, 1000)
+        ex = export_c(ctrl, est, prefix=f"mpc{N}")
+        t0 = time.perf_counter()
+        host = HostController(ex, compile_shared(ex, tmp / f"mpc{N}-so"))
+        t_build = time.perf_counter() - t0
+        mean, p999, worst = _step_times(ex, Y, R, tmp / f"mpc{N}-native", reps=5 * len(R))
+        host.run(Y, R)
+        t0 = time.perf_counter()
+        host.run(Y, R)
+        cffi_us = (time.perf_counter() - t0) / len(R) * 1e6
+        py_mean, py_worst, qps = _runtime_times(ctrl, est, Y, R)
+        lim, lim_p999, _ = _step_times(ex, Y, R, tmp / f"mpc{N}-limit", reps=5 * len(R),
+                                       qps=qps)
+        osqp = export_c(ctrl, est, prefix=f"osqp{N}", qp_solver="osqp")
+        o_mean, _, o_worst = _step_times(osqp, Y[:100], R[:100], tmp / f"osqp{N}-native",
+                                         reps=100)
+        print(f"  N = {N:3d}: DAQP export {mean / 1e3:.2f} us (p99.9 {p999 / 1e3:.1f} us, worst "
+              f"{worst / 1e3:.0f} us; through cffi {cffi_us:.2f} us; build {t_build:.1f} s) | "
+              f"limit: DAQP's update + solve alone on the runtime's QPs {lim / 1e3:.2f} us "
+              f"(p99.9 {lim_p999 / 1e3:.1f} us) | OSQP-codegen export {o_mean / 1e3:.0f} us "
+              f"(worst {o_worst / 1e3:.0f} us, 100 steps) | Python runtime (DAQP) "
+              f"{py_mean * 1e6:.0f} us (worst {py_worst * 1e6:.0f} us) -> export/limit "
+              f"{mean / lim:.2f}, Python/export {py_mean * 1e9 / mean:.0f}x, OSQP/DAQP "
+              f"{o_mean / mean:.0f}x; 1 kHz: {'holds' if p999 < 1e6 else 'misses'} at p99.9 "
+              f"({p999 / 1e6:.3f} ms of 1 ms; worst {worst / 1e6:.3f} ms on this shared "
+              "machine)", flush=True)
 
 
 def _hand_code(ctrl, est):
@@ -151,11 +310,16 @@ def main() -> None:
                     help="MPC + KF horizons N for the embedded table (100: the rig's design, "
                          "Nc = 10 for all)")
     ap.add_argument("--only-mpc", action="store_true", help="the MPC rows of the table only")
+    ap.add_argument("--mpc-host", action="store_true",
+                    help="only the MPC + KF host step (DAQP export, OSQP export, runtime)")
     args = ap.parse_args()
     plant = get_plant("inteco-rig")
     lqi, kf = design_controller("lqi", plant), design_estimator("kf", plant)
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
+        if args.mpc_host:
+            _mpc_host(plant, args, tmp)
+            return
         if args.only_mpc:
             _embedded(plant, args, tmp, mpc_only=True)
             return
@@ -185,6 +349,7 @@ def main() -> None:
         print(f"host step LQI + KF: exported C {ns_c:.1f} ns | hand-written dense C loop "
               f"{ns_hand:.1f} ns (limit) | maglab Python runtime {ns_py / 1e3:.2f} us  "
               f"-> C/limit {ns_c / ns_hand:.2f}, Python/C {ns_py / ns_c:.0f}x")
+        _mpc_host(plant, args, tmp)
         if args.no_embedded:
             return
         _embedded(plant, args, tmp)

@@ -150,7 +150,7 @@ def daqp_part(prog, ctrl, prefix):
     P = f"{prefix}_daqp"
     files = daqp_sources(prefix)
     prog.extra_files.update(files)
-    prog.includes += ['"api.h"', '"daqp.h"', "<math.h>"]
+    prog.includes += ['"api.h"', '"daqp.h"', '"utils.h"', "<math.h>"]
     try:
         runtime = metadata.version("daqp")
     except metadata.PackageNotFoundError:

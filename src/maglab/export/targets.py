@@ -266,6 +266,9 @@ SECTIONS {
   _sidata = LOADADDR(.data);
   .data : { _sdata = .; *(.data*) . = ALIGN(4); _edata = .; } > RAM AT > FLASH
   .bss (NOLOAD) : { _sbss = .; *(.bss*) *(COMMON) . = ALIGN(4); _ebss = .; } > RAM
+  /* newlib's _sbrk: DAQP's library links malloc (its own setup entry points); an export
+     never calls it (NAME_init wires DAQP's workspace to static arrays) */
+  PROVIDE(end = _ebss);
 }
 """
 
