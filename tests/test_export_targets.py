@@ -15,6 +15,7 @@ import os
 import numpy as np
 import pytest
 
+from maglab.errors import ParameterError
 from maglab.experiments.designs import design_controller, design_estimator
 from maglab.export import export_c, measurement_routing
 from maglab.export.host import HostController, compile_shared
@@ -87,26 +88,36 @@ def test_avr_refuses_double():
 
 
 def test_mpc_on_cortex_m4_is_the_host_s(tmp_path):
-    """MPC + KF (double, OSQP's generated solver, N = 10) on the M4F: the host's commands to
-    1e-9 of the range (measured 6.1e-12 over 20 steps; not bit for bit: the ADMM iterates
-    first differ at the third step by 2e-13, sqrt being the same bits on both), and its
-    static footprint: the OSQP workspace is the export's only RAM."""
+    """MPC + KF through DAQP's C library (N = 10, Nc = 10) on the M4F, in double (soft) and
+    in float32 (its FPU): the host's commands to 1e-9 of the range (measured: bit for bit in
+    both), tens of thousands of instructions per step (measured 2.7e5 double, 2.4e4 float32
+    over 20 steps), and DAQP's workspace as the export's static RAM; the AVR refuses it in
+    one line (no MPC size fits its 2 KiB of RAM)."""
     _require("cortex-m4")
     plant = get_plant("inteco-rig")
     ctrl = design_controller("mpc", plant, horizon=10, control_horizon=10)
     est = design_estimator("kf", plant)
     tr = simulate(plant, ClosedLoop(controller=ctrl, estimator=est), reference_by_name("square"),
-                  duration=3 * ctrl.Ts, rng=np.random.default_rng(5), engine="python")
+                  duration=8 * ctrl.Ts, rng=np.random.default_rng(5), engine="python")
     names, *_ = measurement_routing(ctrl, est)
     Y = tr.measurements[:, [list(tr.output_names).index(n) for n in names]]
-    ex = export_c(ctrl, est, prefix="ctl")
-    host = HostController(ex, compile_shared(ex, tmp_path / "host")).run(Y, tr.reference)
-    run = run_on_target(ex, Y, tr.reference, target="cortex-m4", work_dir=tmp_path / "m4")
     span = float(np.max(ctrl.u_max - ctrl.u_min))
-    np.testing.assert_allclose(run.u, host, rtol=0, atol=1e-9 * span)
-    assert run.per_step > 1e5  # hundreds of ADMM iterations in soft double
+    per_step = {}
+    for f32 in (False, True):
+        ex = export_c(ctrl, est, prefix="ctl", float32=f32)
+        tag = "f32" if f32 else "f64"
+        host = HostController(ex, compile_shared(ex, tmp_path / f"host-{tag}")).run(
+            Y, tr.reference)
+        run = run_on_target(ex, Y, tr.reference, target="cortex-m4",
+                            work_dir=tmp_path / f"m4-{tag}")
+        np.testing.assert_allclose(run.u, host, rtol=0, atol=1e-9 * span)
+        per_step[f32] = run.per_step
+    assert 1e4 < per_step[True] < per_step[False] < 2e6
     fp = footprint(ex, target="cortex-m4", work_dir=tmp_path / "fp")
-    assert fp.ram > 2048 and fp.flash > fp.text  # the workspace: initialised RAM, from flash
+    assert fp.ram > 2048 and fp.bss >= fp.ram - fp.data  # DAQP's static workspace
+    _require("avr")
+    with pytest.raises(ParameterError, match="does not fit the ATmega328P"):
+        run_on_target(ex, Y, tr.reference, target="avr", work_dir=tmp_path / "avr")
 
 
 def test_a_linear_export_has_no_static_ram(tmp_path):

@@ -61,6 +61,8 @@ TARGETS = {
                          "-O2"), "qemu-system-arm", 72e6, "instructions"),
 }
 _MACHINE = {"cortex-m3": "mps2-an385", "cortex-m4": "mps2-an386"}
+#: ATmega328P flash and SRAM [bytes]
+AVR_MEMORY = (32 * 1024, 2 * 1024)
 #: Debian packages that provide the tools (``.ci/run`` installs them when missing).
 DEBIAN_PACKAGES = ("gcc-avr", "avr-libc", "simavr", "libsimavr-dev", "gcc-arm-none-eabi",
                    "libnewlib-arm-none-eabi", "qemu-system-arm")
@@ -329,6 +331,15 @@ def run_on_target(export, Y, R, *, target: str, work_dir=None, timeout: float = 
                           f"apt-get install {' '.join(DEBIAN_PACKAGES)})")
     t = TARGETS[target]
     work = Path(work_dir) if work_dir is not None else Path(tempfile.mkdtemp(prefix="maglab-t-"))
+    if target == "avr" and export.library_sources:
+        fp = footprint(export, target="avr", work_dir=work / "footprint")
+        flash, ram = AVR_MEMORY
+        if fp.flash > flash or fp.ram + fp.step_stack > ram:
+            raise ParameterError(
+                f"target avr: the {export.kind} export with DAQP's library does not fit the "
+                f"ATmega328P ({flash} B flash, {ram} B RAM): its objects hold {fp.flash} B of "
+                f"code and constants and need {fp.ram} B of static RAM + {fp.step_stack} B "
+                "of stack; run it on cortex-m3 / cortex-m4")
     export.write(work)
     Y = np.asarray(Y, dtype=float).reshape(len(R), -1)
     scalar = "double" if double else "float"
