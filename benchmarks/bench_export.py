@@ -306,9 +306,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=200)
     ap.add_argument("--no-embedded", action="store_true")
-    ap.add_argument("--mpc-steps", type=int, default=5,
-                    help="MPC steps on qemu (soft double, 1.2e9 instructions per step at N = "
-                         "100: ~5 min of qemu per 10 steps and target)")
+    ap.add_argument("--mpc-steps", type=int, default=20,
+                    help="MPC steps on the emulators (DAQP: ~1e7 instructions per step at "
+                         "N = 100 in soft double)")
     ap.add_argument("--mpc-horizons", default="100,20,10",
                     help="MPC + KF horizons N for the embedded table (100: the rig's design, "
                          "Nc = 10 for all)")
@@ -388,9 +388,13 @@ def _embedded(plant, args, tmp: Path, *, mpc_only: bool = False) -> None:
                                  ("compensator", "compensator", "none", {}),
                                  ("RST", "rst", "none", {})]
     for N in (int(v) for v in args.mpc_horizons.split(",") if v.strip()):
-        cases.append((f"MPC + KF (N = {N}, Nc = {min(N, 10)}, double)", "mpc", "kf",
-                      {} if N == 100 else {"horizon": N, "control_horizon": min(N, 10)}))
-    for i, (label, cname, ename, opts) in enumerate(cases):
+        opts = {} if N == 100 else {"horizon": N, "control_horizon": min(N, 10)}
+        for f32 in (False, True):
+            cases.append((f"MPC + KF (N = {N}, Nc = {min(N, 10)}, DAQP, "
+                          f"{'float32' if f32 else 'double'})", "mpc", "kf", opts, f32))
+    from maglab.errors import DesignError, ParameterError
+
+    for i, (label, cname, ename, opts, *prec) in enumerate(cases):
         ctrl, est = design_controller(cname, plant, **opts), design_estimator(ename, plant)
         case = f"{i}-{cname}"  # a folder (and so a library path) per case
         Yc, Rc = _record(plant, ctrl, est, args.mpc_steps if cname == "mpc" else args.steps)
@@ -398,17 +402,24 @@ def _embedded(plant, args, tmp: Path, *, mpc_only: bool = False) -> None:
             if missing_tools(target):
                 rows.append((label, target, None, "tools missing"))
                 continue
-            f32 = cname != "mpc"  # float32 MPC is refused (maglab.export.mpc: measured why)
-            ex = export_c(ctrl, est, prefix="ctl", float32=f32)
+            f32 = prec[0] if prec else True
+            if cname == "mpc" and target == "avr" and not f32:
+                continue  # avr-gcc's double is 32 bits: the float32 row is the AVR's
+            try:
+                ex = export_c(ctrl, est, prefix="ctl", float32=f32)
+            except DesignError as exc:
+                if target == "cortex-m3":  # one refusal line per design
+                    rows.append((label, "all", None, f"refused: {exc}"))
+                continue
             fp = footprint(ex, target=target, work_dir=tmp / f"fp-{case}-{target}")
             size = f"{_fits(fp, target)}; export {fp.flash} B flash, {fp.ram} B static RAM"
-            if cname == "mpc" and target == "avr":
-                rows.append((label, target, None, "not run: avr-gcc's double is 32 bits and "
-                             f"float32 MPC is refused; sized with it: {size}"))
-                continue
             uh = HostController(ex, compile_shared(ex, tmp / f"h-{case}-{target}")).run(Yc, Rc)
-            run = run_on_target(ex, Yc, Rc, target=target, work_dir=tmp / f"{case}-{target}",
-                                timeout=3600)
+            try:
+                run = run_on_target(ex, Yc, Rc, target=target,
+                                    work_dir=tmp / f"{case}-{target}", timeout=3600)
+            except ParameterError as exc:
+                rows.append((label, target, None, f"refused: {exc}"))
+                continue
             same = bool(np.array_equal(run.u, uh))
             dev = float(np.max(np.abs(run.u - uh)))
             rows.append((label, target, run, f"{'float' if f32 else 'double'}, "
