@@ -1,38 +1,41 @@
-"""MPC through OSQP's own code generation (``osqp.OSQP.codegen``, osqp 1.x), wrapped in the
-export's API.
+"""MPC in the export's API, around one of two QP solvers: DAQP's C library (the default,
+:mod:`maglab.export.daqp_mpc`: the runtime's own QP solver and QP, so the commands are the
+runtime's to 1e-9 and float32 exports) or OSQP's own code generation (``qp_solver="osqp"``,
+``osqp.OSQP.codegen``, osqp 1.x; double only).
 
-:class:`maglab.control.mpc.MpcController` sets its QP up once (the matrices and so the KKT
-factorization never change) and per sample only evaluates affine maps of the measurement,
-the disturbance estimate and the reference, hands ``q, l, u`` to OSQP and applies the first
-move. The export does the same: OSQP generates its solver with the controller's own
-settings and data (embedded mode 2, ``parameters="matrices"``, so that ``init`` can put the
-step size ``rho`` back as ``reset()`` does, and adaptive ``rho`` stays on as in Python), and
-``NAME_step`` writes the affine maps and the controller's logic around ``osqp_solve``:
+:class:`maglab.control.mpc.MpcController` sets its QP up once (the matrices never change)
+and per sample only evaluates affine maps of the measurement, the disturbance estimate and
+the reference, hands the QP's vectors to its solver and applies the first move. The export
+does the same; :func:`mpc_stage` writes the controller's logic around the solver's part::
 
     d  <- d + gain (dx - A dx_prev - B du_prev - d)       (offset-free disturbance estimate)
     t   = Mr r - Md d                                       (steady-state target [x_s; u_s])
-    l, u = l0 + off, u0 + off;  q = q0 + Wqx dx + Wqd d + wqr r,  off = Wx dx + Wd d + wr r
-    solve; du = Su sol[iu:iu+m] if solved, else K_terminal (x_s - dx)   (the LQ fallback)
+    the QP's vectors from dx, d, r; solve; du = Su w[iu:iu+m] if solved,
+    else K_terminal (x_s - dx)                              (the LQ fallback)
     u = clip(u_op + u_s + du)
 
-A controller that runs another QP solver (DAQP, proxsuite) is exported through an OSQP solver
-set up here on its very QP (same matrices and bound templates, maglab's OSQP settings); its
-commands then agree with the Python runtime to OSQP's tolerance.
+OSQP (``qp_solver="osqp"``): OSQP generates its solver with the controller's own settings
+and data (embedded mode 2, ``parameters="matrices"``, so that ``init`` can put the step size
+``rho`` back as ``reset()`` does, and adaptive ``rho`` stays on as in Python); the vectors
+are ``l, u = l0 + off, u0 + off``, ``q = q0 + Wqx dx + Wqd d + wqr r``, ``off = Wx dx + Wd d
++ wr r``. A controller that runs another QP solver (DAQP, proxsuite) is exported through an
+OSQP solver set up here on its very QP (same matrices and bound templates, maglab's OSQP
+settings); its commands then agree with the Python runtime to OSQP's tolerance.
 
-Limits, by OSQP's design: the generated workspace is one static ``OSQPSolver`` per prefix
-(the only global state of an export, so one MPC instance per prefix), and it needs
-``<math.h>`` (``sqrt`` in the factorization). The solver's iterates depend on rounding, so
-the commands agree with the Python runtime to the solver's tolerance, not to 1e-12 (tested).
-Double only: OSQP's float32 codegen (``use_float``) does not converge to the tolerance on the
-controller's QP. The dual residual ``P x + q + A'y`` is a cancellation of terms of ~1.4e3
-(median step of the inteco-rig MPC + KF run; up to 2.4e6), so float32 rounding alone puts a
-floor of ~1.6e-4 under it, above ``eps_abs = 1e-4``. Measured (600 samples, against the
-Python runtime): N = 100, Nc = 10: 577 of 600 solves end at ``max_iter`` (the LQ fallback,
-0.25 of the command range off); the best settings tried (``eps_abs`` 1e-3, ``max_iter`` 4000,
-the QP vectors from the scaled maps ``G v`` instead of the folded ``Wx``) still leave 117 at
-``max_iter`` and the solved ones 3.1e-4 of the range off; ``scaled_termination`` stops at
-worse points (4.8e-3 in double). N = 20: 76 of 600 unsolved, 1.2e-4 of the range (criterion
-1e-4), no setting tried below it. The refusal names this.
+Limits of the OSQP route, by OSQP's design: the generated workspace is one static
+``OSQPSolver`` per prefix (one MPC instance per prefix), and it needs ``<math.h>``. The
+solver's iterates depend on rounding, so the commands agree with the Python runtime to the
+solver's tolerance, not to 1e-12 (tested). Double only: OSQP's float32 codegen
+(``use_float``) does not converge to the tolerance on the controller's QP. The dual residual
+``P x + q + A'y`` is a cancellation of terms of ~1.4e3 (median step of the inteco-rig MPC +
+KF run; up to 2.4e6), so float32 rounding alone puts a floor of ~1.6e-4 under it, above
+``eps_abs = 1e-4``. Measured (600 samples, against the Python runtime): N = 100, Nc = 10:
+577 of 600 solves end at ``max_iter`` (the LQ fallback, 0.25 of the command range off); the
+best settings tried (``eps_abs`` 1e-3, ``max_iter`` 4000, the QP vectors from the scaled maps
+``G v`` instead of the folded ``Wx``) still leave 117 at ``max_iter`` and the solved ones
+3.1e-4 of the range off; ``scaled_termination`` stops at worse points (4.8e-3 in double).
+N = 20: 76 of 600 unsolved, 1.2e-4 of the range (criterion 1e-4), no setting tried below
+it. The refusal names this.
 """
 
 from __future__ import annotations
@@ -218,13 +221,6 @@ def mpc_stage(prog, ctrl, meas, *, prefix, qp_solver: str = DEFAULT_QP_EXPORT_SO
     st += [f"    c->du_prev[{q}] = u{q} - mpc_u_op[{q}];" for q in range(m)]
     st += ["    c->has_prev = 1u;", "} else {", "    c->has_prev = 0u;", "}"]
     return out
-
-
-def _affine_rows(prog, ctrl, rows, names):
-    """Constants ``names = (Wx, Wd, wr)`` of the rows ``rows`` of the bound offsets."""
-    for name, a in zip(names, (np.asarray(ctrl._Wx)[rows], np.asarray(ctrl._Wd)[rows],
-                               np.asarray(ctrl._wr)[rows]), strict=True):
-        _array(prog, name, a)
 
 
 def _osqp_part(prog, ctrl, prefix):

@@ -49,6 +49,11 @@ def provenance_lines(ctrl, est, *, controller_file=None, estimator_file=None,
     lines += source(ctrl, controller_file, "controller")
     if est is not None:
         lines += source(est, estimator_file, "estimator")
+    if type(ctrl).__name__ == "MpcController":
+        lines.append("Every constant below is an entry of the MpcController's QP and maps")
+        lines.append("(maglab.control.mpc, maglab.control.qp_solvers) or of the estimator's")
+        lines.append("form (maglab.linear.forms: Ae Be Le ce), rounded to the scalar type.")
+        return lines
     lines.append("Every constant below is an entry of these designs' runtime forms")
     lines.append("(maglab.linear.forms: controller Ac Bc Cc Dc Bs Fc w0 u0 xc0 u_min u_max,")
     lines.append("estimator Ae Be Le ce), rounded to the scalar type.")
