@@ -391,3 +391,50 @@ def test_a_rebuild_in_the_same_folder_is_loaded_afresh(tmp_path):
     assert ua != ub
     assert ub == pytest.approx(float(python_commands(b, None, np.array([y]), [r])[0, 0]),
                                abs=1e-6)
+
+
+def test_the_daqp_mpc_export_allocates_nothing(tmp_path, mpc_kf_run):
+    """DAQP's library links ``malloc`` (its own setup entry points), but the export never
+    calls it: ``NAME_init`` wires DAQP's workspace to static arrays. Linked with every
+    allocator call wrapped and counted (``ld --wrap``), 50 steps from ``init`` allocate
+    nothing and give the commands of the cffi build."""
+    from maglab.export.host import build_flags, c_compiler, library_objects
+
+    ctrl, est, Y, R = mpc_kf_run
+    ex = export_c(ctrl, est, prefix="mk")
+    ex.write(tmp_path)
+    K = 50
+    rows = ", ".join("{" + ", ".join(repr(float(v)) for v in y) + "}" for y in Y[:K])
+    (tmp_path / "main.c").write_text(f"""
+#include <stdio.h>
+#include <stddef.h>
+#include "mk.h"
+static int calls;
+void *__real_malloc(size_t); void *__real_calloc(size_t, size_t);
+void *__real_realloc(void *, size_t); void __real_free(void *);
+void *__wrap_malloc(size_t n) {{ ++calls; return __real_malloc(n); }}
+void *__wrap_calloc(size_t a, size_t b) {{ ++calls; return __real_calloc(a, b); }}
+void *__wrap_realloc(void *p, size_t n) {{ ++calls; return __real_realloc(p, n); }}
+void __wrap_free(void *p) {{ ++calls; __real_free(p); }}
+static const double Y[{K}][{Y.shape[1]}] = {{{rows}}};
+static const double R[{K}] = {{{", ".join(repr(float(r)) for r in R[:K])}}};
+int main(void) {{
+    mk_t c; double u[1];
+    mk_init(&c);
+    for (int k = 0; k < {K}; ++k) {{ mk_step(&c, Y[k], R[k], u); printf("%.17g\\n", u[0]); }}
+    printf("calls %d\\n", calls);
+    return 0;
+}}
+""")
+    cc = c_compiler()
+    flags = [*build_flags(ex), "-fPIC", f"-I{tmp_path / ex.include_dirs[0]}", f"-I{tmp_path}"]
+    objs = library_objects(ex, tmp_path, cc, flags)  # the cached objects of compile_shared
+    wrap = ",".join(f"--wrap={f}" for f in ("malloc", "calloc", "realloc", "free"))
+    exe = tmp_path / "main"
+    subprocess.run([cc, *flags, str(tmp_path / "main.c"), str(tmp_path / "mk.c"),
+                    *map(str, objs), f"-Wl,{wrap}", "-o", str(exe), "-lm"], check=True)
+    out = subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout.split()
+    assert out[-2:] == ["calls", "0"]
+    u = np.array([float(v) for v in out[:-2]])
+    host = HostController(ex, compile_shared(ex, tmp_path / "so"))
+    np.testing.assert_array_equal(u, host.run(Y[:K], R[:K])[:, 0])
