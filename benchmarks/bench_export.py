@@ -1,16 +1,26 @@
-"""C export speed (issue 16): export + compile time, host step time of the exported LQI + KF,
-and the embedded cost table (cycles per step on simavr, instructions per step on qemu), each
-export's own flash and static RAM (``maglab.export.targets.footprint``) against a board:
-ATmega328P (32 KB / 2 KB), STM32F103RB (Cortex-M3, 128 KB / 20 KB), STM32F303RE (Cortex-M4F,
-512 KB / 64 KB).
+"""C export speed (issue 16): export + compile time, host step time of the exported LQI + KF
+and of the exported MPC + KF, and the embedded cost table (cycles per step on simavr,
+instructions per step on qemu), each export's own flash and static RAM
+(``maglab.export.targets.footprint``) against a board: ATmega328P (32 KB / 2 KB), STM32F103RB
+(Cortex-M3, 128 KB / 20 KB), STM32F303RE (Cortex-M4F, 512 KB / 64 KB).
 
     PYTHONPATH=src python benchmarks/bench_export.py [--steps 200] [--no-embedded]
-        [--mpc-horizons 100,20,10] [--mpc-steps 5] [--only-mpc]
+        [--mpc-horizons 100,20,10] [--mpc-steps 20] [--only-mpc] [--mpc-host]
 
-Host step: the exported ``NAME_step`` timed in a native C loop (1e6 steps over a recorded
-run, ``clock_gettime``), against maglab's Python runtime on the same samples (the peer the C
-must reproduce) and a minimal hand-written C loop of the same computation with dense
-matrix-vector products (the limit: what a careful hand-written controller costs).
+Host step, LQI + KF: the exported ``NAME_step`` timed in a native C loop (1e6 steps over a
+recorded run, ``clock_gettime``), against maglab's Python runtime on the same samples (the
+peer the C must reproduce) and a minimal hand-written C loop of the same computation with
+dense matrix-vector products (the limit: what a careful hand-written controller costs).
+
+Host step, MPC + KF (``--mpc-host`` alone; N = 100, 20, 10 at Nc = 10): the DAQP export timed
+one step at a time in a native loop (each sample its fastest of 20 passes from ``NAME_init``:
+mean, p99.9, worst, against the rig's 1 ms) and through cffi (the rig loop's path), against
+the OSQP-codegen export of the same design, maglab's Python runtime (DAQP backend) and the
+limit: DAQP's own update + solve alone, in a native loop, on the QP vectors the runtime
+recorded (what is left without maglab's wrapping: estimator, affine maps, polish).
+
+Embedded MPC rows: DAQP exports in double and float32 (float32 refused where its conditioning
+limit says so, one line), the AVR refused with its footprint.
 """
 
 from __future__ import annotations
