@@ -5,7 +5,8 @@ objects are compiled once per compiler, flags and source text and reused by ever
 every MPC export (host library, targets, footprints): an MPC build then compiles only its
 own ``NAME.c`` (~0.3 s instead of ~15 s for DAQP's eleven files here).
 
-The cache is ``$MAGLAB_CACHE_DIR`` or ``~/.cache/maglab``, under ``c-objects/<key>/``; the
+The cache is ``$MAGLAB_CACHE_DIR`` or ``~/.cache/maglab``, under ``c-objects/<key>/`` (a
+private temporary folder when that is not writable); the
 key hashes the compiler's resolved path, size and modification time, the flags and every
 source file's text. An entry is built in a temporary folder and renamed into place (two
 builds racing both succeed; the second's copy is discarded).
@@ -59,8 +60,13 @@ def cached_objects(compiler: str, flags, sources, *, headers=(), timeout: float 
     objs = [entry / (s.stem + ".o") for s in sources]
     if all(o.is_file() for o in objs):
         return objs
-    entry.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=".build-", dir=entry.parent))
+    try:
+        entry.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=".build-", dir=entry.parent))
+    except OSError:  # no writable cache folder: a private one for this process
+        entry = Path(tempfile.mkdtemp(prefix="maglab-c-objects-")) / entry.name
+        objs = [entry / (s.stem + ".o") for s in sources]
+        tmp = Path(tempfile.mkdtemp(prefix=".build-", dir=entry.parent))
     try:
         cmd = [compiler, *flags, "-c", *map(str, sources)]
         try:
