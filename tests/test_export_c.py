@@ -438,3 +438,27 @@ int main(void) {{
     u = np.array([float(v) for v in out[:-2]])
     host = HostController(ex, compile_shared(ex, tmp_path / "so"))
     np.testing.assert_array_equal(u, host.run(Y[:K], R[:K])[:, 0])
+
+
+def test_library_objects_are_cached_per_flags_and_text(tmp_path, monkeypatch):
+    """``export.objcache``: a second build with the same compiler, flags (include folders
+    aside: the headers' text counts) and source text reuses the objects; new flags or a new
+    text build anew."""
+    from maglab.export.host import c_compiler
+    from maglab.export.objcache import cached_objects
+
+    monkeypatch.setenv("MAGLAB_CACHE_DIR", str(tmp_path / "cache"))
+    src = tmp_path / "a" / "lib.c"
+    src.parent.mkdir()
+    src.write_text("int lib_one(void) { return 1; }\n")
+    cc = c_compiler()
+    first = cached_objects(cc, ["-O2", f"-I{tmp_path / 'a'}"], [src])
+    stamp = first[0].stat().st_mtime_ns
+    other = tmp_path / "b" / "lib.c"  # the same text in another build folder
+    other.parent.mkdir()
+    other.write_text(src.read_text())
+    again = cached_objects(cc, ["-O2", f"-I{tmp_path / 'b'}"], [other])
+    assert again == first and again[0].stat().st_mtime_ns == stamp
+    assert cached_objects(cc, ["-O1"], [src]) != first
+    src.write_text("int lib_one(void) { return 2; }\n")
+    assert cached_objects(cc, ["-O2"], [src])[0].parent != first[0].parent
