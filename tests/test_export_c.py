@@ -462,3 +462,19 @@ def test_library_objects_are_cached_per_flags_and_text(tmp_path, monkeypatch):
     assert cached_objects(cc, ["-O1"], [src]) != first
     src.write_text("int lib_one(void) { return 2; }\n")
     assert cached_objects(cc, ["-O2"], [src])[0].parent != first[0].parent
+
+
+@needs_data
+def test_the_rig_s_mpc_log_drives_the_daqp_export(tmp_path, mpc_kf_run):
+    """The rig's MPC + KF record (``mpc-kf.mat``: z, I1, r at 1 ms, 5 s from the platform)
+    drives the rig's design exported through DAQP: the runtime's commands to 1e-9 relative
+    (measured 2.0e-12; 31 % of the samples on a bound)."""
+    ctrl, est, _, _ = mpc_kf_run
+    s = load_logouts(LOGS / "mpc-kf.mat").signals
+    Y = np.column_stack([s["z"][:SAMPLES], s["I1"][:SAMPLES]])
+    R = s["r"][:SAMPLES]
+    ex = export_c(ctrl, est, prefix="rig_mpc")
+    up = python_commands(ctrl, est, Y, R)
+    assert np.any(up >= ctrl.u_max)  # the liftoff saturates
+    rel, _ = _rel_error(HostController(ex, compile_shared(ex, tmp_path)).run(Y, R), up, ctrl)
+    assert rel <= 1e-9, rel
