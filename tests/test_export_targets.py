@@ -3,8 +3,8 @@ run on simavr at 16 MHz) and Cortex-M3/M4 (arm-none-eabi-gcc, run on qemu's mps2
 mps2-an386 with semihosting), driven with a recorded closed-loop run; each target's commands
 equal the host build's on the same inputs (bit for bit: the same IEEE operations in the same
 order, no fused multiply-adds), and the run reports its cycles (AVR) or instructions
-(Cortex-M, qemu -icount) per step. MPC + KF (double, OSQP's generated solver) runs on the M4F
-and agrees with the host to 1e-9 of the range (its ADMM iterates are not bit for bit).
+(Cortex-M, qemu -icount) per step. MPC + KF (DAQP's C library, double and float32) runs on the M4F
+bit for bit with the host; the AVR refuses it (its RAM).
 
 The toolchains come from Debian (``.ci/run`` installs them as root); a test skips only when
 it is not root and the tools are missing, and says so.
@@ -92,7 +92,7 @@ def test_mpc_on_cortex_m4_is_the_host_s(tmp_path):
     in float32 (its FPU): the host's commands to 1e-9 of the range (measured: bit for bit in
     both), tens of thousands of instructions per step (measured 2.7e5 double, 2.4e4 float32
     over 20 steps), and DAQP's workspace as the export's static RAM; the AVR refuses it in
-    one line (no MPC size fits its 2 KiB of RAM)."""
+    one line, from the export's own sizes (no MPC size fits its 2 KiB of RAM)."""
     _require("cortex-m4")
     plant = get_plant("inteco-rig")
     ctrl = design_controller("mpc", plant, horizon=10, control_horizon=10)

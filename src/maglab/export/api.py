@@ -227,7 +227,7 @@ def export_c(controller, estimator=None, *, prefix: str = "maglab_ctrl", float32
                    include_dirs=include_dirs, measurement_names=tuple(y_names), defines=defines,
                    library_sources=tuple(x for x in extra_sources if f"{prefix}_daqp/" in x),
                    struct_decl=struct_declaration(prog, prefix),
-                   info={"qp_solver": qp_solver or DEFAULT_QP_EXPORT_SOLVER} if prog.kind == "mpc"
-                   else {})
+                   info=({"qp_solver": qp_solver or DEFAULT_QP_EXPORT_SOLVER} if prog.kind == "mpc"
+                         else {}) | prog.info)
 
 

@@ -174,6 +174,14 @@ def daqp_part(prog, ctrl, prefix):
                         ("mpc_Wfd", np.asarray(ctrl._Wqd)[:nu]),
                         ("mpc_wfr", np.asarray(ctrl._wqr)[:nu])):
             _array(prog, name, a)
+    # the scalars and ints this export holds in static memory (DAQP's workspace and the QP's
+    # tables; on the AVR const tables are RAM too): a lower bound of its RAM
+    tables = sum(np.asarray(a).size for a in (H, As, bl0, bu0, Wbx, Wbd, wbr, rho, wsoft,
+                                                 c_lin, c_quad, ctrl._Su, q0))
+    if update_q:
+        tables += 3 * nu * n
+    work_s, work_i = _workspace_sizes(nu, ncon, ntot)
+    prog.info.update(static_scalars=int(tables + work_s), static_ints=int(work_i + ncon))
     prog.constants.append(f"static const int mpc_sense_cold[{ncon}] = "
                           f"{{{', '.join(str(int(v)) for v in sense)}}};")
     prog.constants += _statics(P, nu, ncon, ntot) + _polish_c(prog, nu, nsl, P)
@@ -239,21 +247,35 @@ def daqp_part(prog, ctrl, prefix):
     return init, body, (srcs, (f"{P}/include",), defines)
 
 
+def _workspace_arrays(nu, ncon, ntot):
+    """``(type, name, size)`` of DAQP's workspace arrays (:func:`_statics`)."""
+    n, m, ms = nu, ncon, nu
+    mA = m - ms
+    return [("c_float", "lam", ntot + 1), ("c_float", "lam_star", ntot + 1),
+            ("int", "WS", ntot + 1), ("c_float", "D", ntot + 1),
+            ("c_float", "xldl", ntot + 1), ("c_float", "zldl", ntot + 1),
+            ("c_float", "L", (ntot + 1) * (ntot + 2) // 2), ("c_float", "u", n),
+            ("c_float", "xold", n), ("int", "prox_mask", n), ("c_float", "scaling", m),
+            ("c_float", "M", max(n * mA, 1)), ("c_float", "Mu", max(mA, 1)),
+            ("c_float", "dupper", m), ("c_float", "dlower", m), ("int", "sense", m),
+            ("c_float", "Rinv", n * (n + 1) // 2), ("c_float", "v", n),
+            ("c_float", "soft", 4 * m), ("c_float", "f", n), ("c_float", "bu", m),
+            ("c_float", "bl", m), ("c_float", "x", n), ("c_float", "lam_out", m)]
+
+
+def _workspace_sizes(nu, ncon, ntot):
+    """``(scalars, ints)`` of DAQP's workspace arrays."""
+    arrays = _workspace_arrays(nu, ncon, ntot)
+    return (sum(k for t, _, k in arrays if t == "c_float"),
+            sum(k for t, _, k in arrays if t == "int"))
+
+
 def _statics(P, nu, ncon, ntot):
     """DAQP's workspace and the arrays ``allocate_daqp_workspace`` / ``allocate_daqp_ldp``
     would allocate, and the function that wires them (``NAME_init`` calls it)."""
     n, m, ms = nu, ncon, nu
     mA = m - ms
-    arrays = [("c_float", "lam", ntot + 1), ("c_float", "lam_star", ntot + 1),
-              ("int", "WS", ntot + 1), ("c_float", "D", ntot + 1),
-              ("c_float", "xldl", ntot + 1), ("c_float", "zldl", ntot + 1),
-              ("c_float", "L", (ntot + 1) * (ntot + 2) // 2), ("c_float", "u", n),
-              ("c_float", "xold", n), ("int", "prox_mask", n), ("c_float", "scaling", m),
-              ("c_float", "M", max(n * mA, 1)), ("c_float", "Mu", max(mA, 1)),
-              ("c_float", "dupper", m), ("c_float", "dlower", m), ("int", "sense", m),
-              ("c_float", "Rinv", n * (n + 1) // 2), ("c_float", "v", n),
-              ("c_float", "soft", 4 * m), ("c_float", "f", n), ("c_float", "bu", m),
-              ("c_float", "bl", m), ("c_float", "x", n), ("c_float", "lam_out", m)]
+    arrays = _workspace_arrays(nu, ncon, ntot)
     out = [f"/* DAQP's workspace (what setup_daqp would malloc; sizes: n = {n}, m = {m}, "
            f"ms = {ms}, n + soft = {ntot}) */"]
     out += [f"static {t} {P}_{name}[{size}];" for t, name, size in arrays]

@@ -44,6 +44,9 @@ class CProgram:
         Further files of the export (relative path -> text): OSQP's generated solver.
     notes : list[str]
         Comment lines about the generated code's limits (e.g. OSQP's static workspace).
+    info : dict
+        Facts for :class:`~maglab.export.api.CExport.info` (e.g. the DAQP export's static
+        scalars and ints: ``static_scalars``, ``static_ints``).
     """
 
     scalar: Scalar
@@ -59,6 +62,7 @@ class CProgram:
     provenance: list[str] = field(default_factory=list)
     extra_files: dict[str, str] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
+    info: dict = field(default_factory=dict)
     kind: str = "linear"
 
 

@@ -331,15 +331,15 @@ def run_on_target(export, Y, R, *, target: str, work_dir=None, timeout: float = 
                           f"apt-get install {' '.join(DEBIAN_PACKAGES)})")
     t = TARGETS[target]
     work = Path(work_dir) if work_dir is not None else Path(tempfile.mkdtemp(prefix="maglab-t-"))
-    if target == "avr" and export.library_sources:
-        fp = footprint(export, target="avr", work_dir=work / "footprint")
-        flash, ram = AVR_MEMORY
-        if fp.flash > flash or fp.ram + fp.step_stack > ram:
+    if target == "avr" and "static_scalars" in export.info:
+        flash, ram = AVR_MEMORY  # avr-gcc: float 4 B, int 2 B; const tables live in RAM
+        need = 4 * export.info["static_scalars"] + 2 * export.info["static_ints"]
+        if need > ram:
             raise ParameterError(
                 f"target avr: the {export.kind} export with DAQP's library does not fit the "
-                f"ATmega328P ({flash} B flash, {ram} B RAM): its objects hold {fp.flash} B of "
-                f"code and constants and need {fp.ram} B of static RAM + {fp.step_stack} B "
-                "of stack; run it on cortex-m3 / cortex-m4")
+                f"ATmega328P ({flash} B flash, {ram} B RAM): DAQP's workspace and the QP's "
+                f"tables alone take {need} B of RAM (and DAQP's objects ~130 KB of code on "
+                "it); run it on cortex-m3 / cortex-m4")
     export.write(work)
     Y = np.asarray(Y, dtype=float).reshape(len(R), -1)
     scalar = "double" if double else "float"
