@@ -165,3 +165,88 @@ def test_rig_run_ui_keeps_serving_the_ended_run_until_ctrl_c(tmp_path):
     assert "keeps serving this run" in err and "page closed" in err
     with pytest.raises(OSError):
         _get(url)
+
+
+def _loop_state():
+    """A real LoopState over an empty ring (no loop): what the control endpoint reads."""
+    from types import SimpleNamespace
+
+    from maglab.rig.loop import LoopState
+    from maglab.rig.recorder import SampleRing, columns_for
+
+    named = [SimpleNamespace(name=n) for n in ("z", "I1")]
+    info = SimpleNamespace(measurements=named, commands=[SimpleNamespace(name="U1")])
+    stepper = SimpleNamespace(plant=SimpleNamespace(states=[SimpleNamespace(name=n)
+                                                            for n in ("z", "v", "I1")]))
+    columns = columns_for(["z", "I1"], ["U1"], ["z", "v", "I1"])
+    ring = SampleRing(4096, len(columns))
+    state = LoopState(ring=ring, columns=columns, info=info, stepper=stepper,
+                      design={"controller": "lqi"}, build_controller=None, period=1e-3)
+    return state
+
+
+def test_block_stream_carries_the_same_samples_as_the_lines():
+    """``subscribe`` with ``format: block`` (the page's stream): the decimated rows as the
+    telemetry columns, float64 in base64, equal to the one-line-per-sample format's values."""
+    import base64
+    import socket
+
+    import numpy as np
+
+    from maglab.rig.control import ControlServer
+
+    state = _loop_state()
+    server = ControlServer("127.0.0.1", 0, state)
+    server.start()
+    try:
+        host, port = server.address.rsplit(":", 1)
+        socks = [socket.create_connection((host, int(port)), timeout=10) for _ in range(2)]
+        files = [s.makefile("rwb") for s in socks]
+        for f, extra in zip(files, ({"format": "block", "every": 0.005}, {}), strict=True):
+            f.write((json.dumps({"op": "subscribe", "id": 1, "decimation": 7, **extra})
+                     + "\n").encode())
+            f.flush()
+            reply = json.loads(f.readline())
+            assert reply["ok"] and reply["columns"] == state.telemetry_columns()
+        bad = files[0]
+        bad.write(b'{"op": "subscribe", "id": 2, "format": "block", "every": 0}\n')
+        bad.flush()
+        refused = json.loads(bad.readline())
+        assert not refused["ok"] and "every must be" in refused["error"]
+        bad.write(b'{"op": "subscribe", "id": 3, "format": "block", "decimation": 7, '
+                  b'"every": 0.005}\n')
+        bad.flush()
+        assert json.loads(bad.readline())["ok"]
+        # the loop writes 300 samples now (the server reads the ring at its own pace)
+        ring = state.ring
+        for k in range(300):
+            row = ring.row()
+            row[:] = np.arange(len(state.columns)) + k
+            row[0], row[1] = k, k * 1e-3
+            ring.commit()
+        want = [k for k in range(300) if k % 7 == 0]
+        lines = []
+        while len(lines) < len(want):
+            msg = json.loads(files[1].readline())
+            if msg["op"] == "telemetry":
+                lines.append(msg)
+        blocks = []
+        while sum(len(b) for b in blocks) < len(want):
+            msg = json.loads(files[0].readline())
+            assert msg["op"] == "telemetry-block"
+            width = msg["width"]
+            data = np.frombuffer(base64.b64decode(msg["f64"]), "<f8")
+            blocks.append(data.reshape(msg["n"], width))
+        block = np.concatenate(blocks)
+        assert block[:, 0].tolist() == want == [m["k"] for m in lines]
+        names = state.telemetry_columns()
+        for m, row in zip(lines, block, strict=True):
+            flat = [m["k"], m["t"], m["r"], *m["y"], *m["u"], *m["x_hat"], m["wake_us"],
+                    m["compute_us"], m["rtt_us"]]
+            assert row.tolist() == pytest.approx(flat, rel=1e-15), names
+        for f in files:
+            f.close()
+        for s in socks:
+            s.close()
+    finally:
+        server.close()

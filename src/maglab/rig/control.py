@@ -8,7 +8,11 @@ redesign) is built and prepared by the run's engine (the C engine compiles it: s
 MPC) on a builder thread of its own, so that the server keeps answering (a ``stop`` or
 ``estop`` meanwhile is not delayed) and the loop only swaps the ready step in; telemetry is
 read from the recorder's ring buffer at the server's pace, decimated per subscriber; a
-subscriber that reads too slowly skips ahead (``dropped``) and its backlog is capped.
+subscriber that reads too slowly skips ahead (``dropped``) and its backlog is capped. A
+subscriber may take the stream as blocks (``"format": "block"``: every ``every`` seconds one
+line with the new rows as base64 float64, cut from the ring with numpy; the live page's
+route) instead of one JSON line per sample: the interpreter is held a few microseconds per
+block instead of a dict and a ``json.dumps`` per sample.
 
 The emergency stop has the shortest path: it is put at the head of the mailbox as soon as
 its line is read (ahead of any change waiting there), the loop commands the safe value at its
@@ -21,6 +25,7 @@ not kept waiting).
 
 from __future__ import annotations
 
+import base64
 import copy
 import json
 import math
@@ -30,6 +35,8 @@ import threading
 import time
 from collections import deque
 from dataclasses import dataclass, field
+
+import numpy as np
 
 from maglab.errors import MaglabError, ParameterError
 from maglab.rig.recorder import json_clean
@@ -44,6 +51,10 @@ _MAX_BACKLOG = 1 << 20  # bytes queued to one client before its telemetry is dro
 #: when the loop wakes (its wake-up would wait for the interpreter's switch interval).
 TELEMETRY_WINDOW = (0.55, 0.9)
 TELEMETRY_EVERY_NS = 5_000_000  # one telemetry pass per 5 ms
+#: Block stream (``subscribe`` with ``"format": "block"``): the default and allowed seconds
+#: between two blocks.
+BLOCK_EVERY = 0.02
+BLOCK_EVERY_RANGE = (0.005, 1.0)
 
 
 def parse_address(text: str, *, who: str = "--control") -> tuple[str, int]:
@@ -79,6 +90,8 @@ class _Client:
         self.decimation = 0
         self.cursor = 0
         self.dropped = 0
+        self.block_every_ns = 0  # > 0: the block format, one line per this many ns
+        self.next_block = 0
 
 
 class ControlServer(threading.Thread):
@@ -114,6 +127,7 @@ class ControlServer(threading.Thread):
         self._written_cv = threading.Condition()
         self.pending: list = []  # (client, request, Change) waiting for the loop
         self.built: deque = deque()  # (client, request, Change | None, error) from builders
+        self._block_pick: tuple | None = None  # the block stream's columns (_block_columns)
         state.notify = self.wake
 
     def post_event(self, event: dict, *, wait: float = 0.0) -> None:
@@ -163,6 +177,9 @@ class ControlServer(threading.Thread):
                 pass_at = now + TELEMETRY_EVERY_NS
             self._write_all()
         self._broadcast_events()
+        for c in self.clients.values():  # the block stream's last rows, before the end
+            c.next_block = 0
+        self._telemetry(time.monotonic_ns() + TELEMETRY_EVERY_NS)
         end = {"op": "end", "status": self.state.status, "trip": self.state.trip}
         for c in list(self.clients.values()):
             self._send(c, end, urgent=False)  # the last line, after the telemetry
@@ -279,8 +296,20 @@ class ControlServer(threading.Thread):
                 dec = int(req.get("decimation", 10))
                 if dec < 1:
                     raise ParameterError("subscribe: decimation must be >= 1")
+                fmt = req.get("format", "lines")
+                if fmt not in ("lines", "block"):
+                    raise ParameterError(f"subscribe: format {fmt!r}; allowed: lines, block")
+                every = req.get("every", BLOCK_EVERY)
+                lo, hi = BLOCK_EVERY_RANGE
+                if (isinstance(every, bool) or not isinstance(every, int | float)
+                        or not lo <= every <= hi):
+                    raise ParameterError(f"subscribe: every must be {lo:g}..{hi:g} s, got "
+                                         f"{every!r}")
                 c.decimation, c.cursor, c.dropped = dec, self.state.ring.count, 0
-                self._send(c, {**base, "ok": True, "decimation": dec,
+                c.block_every_ns = int(every * 1e9) if fmt == "block" else 0
+                c.next_block = 0
+                self._send(c, {**base, "ok": True, "decimation": dec, "format": fmt,
+                               **({"every": every} if fmt == "block" else {}),
                                "columns": self.state.telemetry_columns()})
             elif op == "unsubscribe":
                 c.decimation = 0
@@ -445,6 +474,13 @@ class ControlServer(threading.Thread):
                 continue
             if head <= c.cursor:
                 continue
+            if c.block_every_ns:
+                now = time.monotonic_ns()
+                if now >= c.next_block:
+                    c.next_block = now + c.block_every_ns
+                    self._send_block(c, ring.copy_range(c.cursor, head))
+                    c.cursor = head
+                continue
             rows = ring.copy_range(c.cursor, head)
             for i, row in enumerate(rows):
                 if int(row[0]) % c.decimation == 0:
@@ -454,6 +490,33 @@ class ControlServer(threading.Thread):
                         c.cursor += i + 1
                         return
             c.cursor = head
+
+    def _send_block(self, c: _Client, rows: np.ndarray) -> None:
+        """One ``telemetry-block`` line: the decimated ``rows`` (ring rows) as the telemetry
+        columns (``hello``'s ``columns``), float64 little-endian, row-major, base64."""
+        if self._block_pick is None:
+            self._block_pick = _block_columns(self.state)
+        pick, scale = self._block_pick
+        kept = rows[rows[:, 0] % c.decimation == 0]
+        if not len(kept):
+            return
+        data = np.ascontiguousarray(kept[:, pick] * scale, dtype="<f8")
+        c.out.extend(b'{"op": "telemetry-block", "n": %d, "width": %d, "dropped": %d, '
+                     b'"f64": "%s"}\n' % (len(kept), len(pick), c.dropped,
+                                          base64.b64encode(data.tobytes())))
+
+
+def _block_columns(state) -> tuple[np.ndarray, np.ndarray]:
+    """Ring columns and scales of the telemetry columns (``state.telemetry_columns()``):
+    names ``y.z`` <- ``y_z`` and so on, the timing in microseconds."""
+    ring = {"wake_us": ("wake_latency", 1e6), "compute_us": ("compute", 1e6),
+            "rtt_us": ("rtt", 1e6)}
+    pick, scale = [], []
+    for name in state.telemetry_columns():
+        source, factor = ring.get(name, (name.replace("x_hat.", "xhat_").replace(".", "_"), 1.0))
+        pick.append(state.col[source])
+        scale.append(factor)
+    return np.array(pick), np.array(scale)
 
 
 def _finite(obj):
