@@ -42,6 +42,14 @@ def ui(tmp_path):
             proc.kill()
 
 
+#: What the chart drew last (read from the page): its frames, the samples received, the
+#: newest time drawn, the samples in view and the measured position's vertices.
+DRAWN = """(() => { const S = window.maglab, d = S.scope.last;
+  const name = Object.keys(d.vertices).find(k => k.startsWith("measured"));
+  return {frames: S.frames, samples: S.samples, t1: d.t1, in_view: d.samples,
+          drawn: d.vertices[name], strips: S.scope.strips.length}; })()"""
+
+
 def _reply(page, rid, timeout=20.0):
     page.wait_for_function(f"window.maglab.replies.some(r => r.id === {rid})",
                            timeout=timeout * 1000)
@@ -61,11 +69,38 @@ def test_scope_tuning_refusal_screenshot_and_emergency_stop(ui, tmp_path):
         page.wait_for_function("window.maglab && window.maglab.connected", timeout=20000)
         assert page.title() == "maglab live scope"
         page.click("#start")
-        # the chart receives samples (compile + start of the run can take a while)
+        # the chart receives samples (compile + start of the run can take a while) and keeps
+        # drawing them: the frames drawn go on, the newest sample drawn moves on, and the
+        # measured position's line has a vertex per pixel column the samples fill
         page.wait_for_function("window.maglab.samples > 200 && window.maglab.frames > 5",
                                timeout=180_000)
-        points = page.evaluate("document.getElementById('scope').data[1].x.length")
-        assert points > 100
+        first = page.evaluate(DRAWN)
+        page.wait_for_function(f"window.maglab.frames > {first['frames'] + 10} && "
+                               f"window.maglab.samples > {first['samples'] + 100}",
+                               timeout=30_000)
+        later = page.evaluate(DRAWN)
+        assert later["t1"] > first["t1"] and later["drawn"] >= first["drawn"] - 5
+        assert later["in_view"] > 100 and later["drawn"] > 100, later
+        assert later["strips"] == 4  # position, coil current, command, estimates
+        # pause holds the chart, the zoom (a drag across a strip) narrows the time axis,
+        # a double-click goes back to the live window
+        page.click("#pause")
+        page.wait_for_timeout(150)
+        held = page.evaluate(DRAWN)
+        page.wait_for_timeout(400)
+        assert page.evaluate(DRAWN)["t1"] == held["t1"]
+        page.click("#pause")
+        box = page.locator("#scope canvas").first.bounding_box()
+        y = box["y"] + box["height"] / 2
+        page.mouse.move(box["x"] + box["width"] * 0.5, y)
+        page.mouse.down()
+        page.mouse.move(box["x"] + box["width"] * 0.7, y, steps=4)
+        page.mouse.up()
+        page.wait_for_function("window.maglab.scope.zoom !== null", timeout=5000)
+        zoomed = page.evaluate("window.maglab.scope.zoom")
+        assert 0 < zoomed[1] - zoomed[0] < 0.3 * 10  # a fifth of the 10 s window, about
+        page.mouse.dblclick(box["x"] + box["width"] * 0.6, y)
+        page.wait_for_function("window.maglab.scope.zoom === null", timeout=5000)
         hello = page.evaluate("window.maglab.hello")
         assert hello["tunable"] == ["kp", "ki", "kd"]
         # a gain edited in the page

@@ -476,8 +476,8 @@ class ControlServer(threading.Thread):
                 continue
             if c.block_every_ns:
                 now = time.monotonic_ns()
-                if now >= c.next_block:
-                    c.next_block = now + c.block_every_ns
+                if now >= c.next_block:  # on a fixed beat (the passes come every 5 ms)
+                    c.next_block = max(c.next_block + c.block_every_ns, now)
                     self._send_block(c, ring.copy_range(c.cursor, head))
                     c.cursor = head
                 continue

@@ -4,8 +4,8 @@ Routes (every one behind the access token when the server listens beyond loopbac
 
 ========================  =========================================================
 ``GET /``                 the page (``static/index.html``)
-``GET /assets/{name}``    the page's script and style, and ``plotly.min.js`` from the
-                          installed ``plotly`` package (no CDN: the page works offline)
+``GET /assets/{name}``    the page's scripts (``app.js``; ``strips.js``, its own strip
+                          charts on ``<canvas>``) and style (no CDN: the page works offline)
 ``GET /api/state``        the run being shown, its ``hello``, the runs, the defaults
 ``GET /runs/{id}/{file}`` a recorded file of a run (``.mat``, ``.csv``, ``.npz``, ``.json``)
 ``GET /runs/{id}/report`` the run's HTML report (written on first request)
@@ -13,13 +13,16 @@ Routes (every one behind the access token when the server listens beyond loopbac
 ========================  =========================================================
 
 The hub (:class:`Hub`) holds two :class:`~maglab.ui.control_client.ControlClient`
-connections to the running loop: one subscribed to its telemetry at ``decimation`` (samples
-are batched and sent to every page ``FRAME_RATE`` times a second), and one that carries only
-the page's requests, their replies and the loop's events, so that an emergency stop and its
-trip never queue behind telemetry. Each page has a queue of one batch: a page that has
-not taken the last batch loses it (counted in ``dropped``), so neither the loop nor the
-server ever waits for a browser (:class:`PageOutbox`; events, replies and the end are never
-dropped).
+connections to the running loop: one subscribed to its telemetry as blocks (``subscribe``
+with ``format: block``: ``FRAME_RATE`` times a second the new samples at ``decimation``, as
+float64 in base64, cut from the loop's ring with numpy; about one sample per 10 ms by
+default, some 1000 points in the default 10 s window, the chart's width in pixels), and one
+that carries only the page's requests, their replies and the loop's events, so that an
+emergency stop and its trip never queue behind telemetry. Each block is passed on to every
+page as it comes, untouched (the page decodes it into its ring buffers); a page that has
+not taken ``PageOutbox.BACKLOG`` blocks loses the oldest (counted in ``dropped``), so neither
+the loop nor the server ever waits for a browser (:class:`PageOutbox`; events, replies and
+the end are never dropped).
 
 Each page's requests are carried out concurrently (a redesign that takes seconds does
 not hold up the next request); an ``estop`` is forwarded at once, as it is read. Its reply and
@@ -47,6 +50,7 @@ import math
 import secrets
 import socket
 import time
+from collections import deque
 from importlib import resources
 
 from maglab.errors import MaglabError, ParameterError
@@ -55,8 +59,11 @@ from maglab.ui.runs import RunManager
 
 __all__ = ["FRAME_RATE", "Hub", "create_app", "is_loopback", "serve"]
 
-#: Telemetry batches per second sent to each page.
-FRAME_RATE = 30.0
+#: Telemetry blocks per second from the loop to each page (the page draws one frame per block).
+FRAME_RATE = 50.0
+#: The stream's time between two samples [s] when ``decimation`` is not given: ~1000 points
+#: in the page's default 10 s window, about its charts' width in pixels.
+SAMPLE_SPACING = 0.01
 #: Requests a page may send (anything else is refused with the list).
 PAGE_OPS = ("start", "stop", "estop", "set_reference", "set_gains", "redesign",
             "load_controller")
@@ -118,10 +125,11 @@ def check_page_request(msg) -> dict:
 class Hub:
     """The link between the pages and the loop being shown."""
 
-    def __init__(self, manager: RunManager, *, decimation: int = 10,
+    def __init__(self, manager: RunManager, *, decimation: int | None = None,
                  launch: bool = True) -> None:
         self.manager = manager
-        self.decimation = int(decimation)
+        self.decimation = None if decimation is None else int(decimation)
+        self.stream_decimation: int | None = None  # the run's (decimation, or from its period)
         self.launch = launch  # pages may start runs (maglab ui) or not (rig run --ui)
         self.client: ControlClient | None = None  # telemetry
         self.commands: ControlClient | None = None  # requests, replies, events
@@ -129,10 +137,8 @@ class Hub:
         self.hello: dict | None = None
         self.last_status: dict = {}
         self.pages: dict[int, PageOutbox] = {}
-        self._batch: list[dict] = []
         self.events: list[dict] = []
         self.samples_seen = 0
-        self._flusher: asyncio.Task | None = None
         self._connect_lock = asyncio.Lock()
 
     # ------------------------------------------------------------------ loop side
@@ -146,15 +152,19 @@ class Hub:
             try:
                 hello = await commands.connect(timeout=timeout)
                 await client.connect(timeout=timeout)
-                await client.request("subscribe", decimation=self.decimation)
+                period = float(hello.get("period") or SAMPLE_SPACING)
+                decimation = self.decimation or max(1, round(SAMPLE_SPACING / period))
+                await client.request("subscribe", decimation=decimation, format="block",
+                                     every=1.0 / FRAME_RATE)
             except ControlError:
                 await client.close()
                 await commands.close()
                 raise
             self.client, self.commands, self.run_id, self.hello = client, commands, run_id, hello
-            self._batch.clear()
+            self.stream_decimation = decimation
             self.events = []
-            await self.broadcast({"type": "hello", "run": info.as_dict(), "hello": hello})
+            await self.broadcast({"type": "hello", "run": info.as_dict(), "hello": hello,
+                                  "decimation": decimation})
             return hello
 
     async def _attach_started(self, info, *, timeout: float = 600.0) -> None:
@@ -182,12 +192,14 @@ class Hub:
                 await c.close()
 
     async def _on_telemetry(self, msg: dict) -> None:
-        """The telemetry connection: samples only (its copies of the events are ignored)."""
-        if msg.get("op") == "telemetry":
-            self.samples_seen += 1
-            self._batch.append(msg)
-            if len(self._batch) > 20_000:  # no page for a long time: keep the newest
-                del self._batch[:10_000]
+        """The telemetry connection: blocks only (its copies of the events are ignored),
+        passed on to the pages as they come (``n`` rows of ``width`` telemetry columns,
+        row-major float64, base64 in ``f64``)."""
+        if msg.get("op") == "telemetry-block":
+            self.samples_seen += int(msg["n"])
+            await self.broadcast({"type": "telemetry", "run": self.run_id, "n": msg["n"],
+                                  "width": msg["width"], "dropped": msg.get("dropped", 0),
+                                  "f64": msg["f64"]})
 
     async def _on_loop_event(self, msg: dict) -> None:
         """The command connection: the loop's events and its end, to every page at once."""
@@ -198,32 +210,12 @@ class Hub:
             self.events.append(msg)
             if kind == "end" and self.run_id is not None:
                 self.manager.mark_ended(self.run_id, str(msg.get("status", "ended")))
-            await self.flush()
             await self.broadcast({"type": kind, **{k: v for k, v in msg.items() if k != "op"}})
-
-    async def flush(self) -> None:
-        if not self._batch:
-            return
-        batch, self._batch = self._batch, []
-        keys = ("k", "t", "r", "y", "u", "x_hat", "wake_us", "compute_us", "rtt_us")
-        frame = {"type": "telemetry", "run": self.run_id, "dropped": batch[-1].get("dropped", 0),
-                 **{k: [s.get(k) for s in batch] for k in keys}}
-        await self.broadcast(frame)
-
-    async def _flush_forever(self) -> None:
-        while True:
-            await asyncio.sleep(1.0 / FRAME_RATE)
-            with contextlib.suppress(Exception):
-                await self.flush()
-
-    def start_flusher(self) -> None:
-        if self._flusher is None:
-            self._flusher = asyncio.create_task(self._flush_forever())
 
     # ------------------------------------------------------------------ page side
     async def broadcast(self, frame: dict) -> None:
-        """Send ``frame`` to every page: telemetry replaces a batch the page has not taken
-        yet (it loses it), every other message (events, the end, hello, runs) is kept."""
+        """Send ``frame`` to every page: telemetry is dropped oldest first beyond the page's
+        backlog, every other message (events, the end, hello, runs) is kept."""
         text = json.dumps(frame, allow_nan=False, default=str)
         for page in list(self.pages.values()):
             page.put(text, droppable=frame.get("type") == "telemetry")
@@ -258,23 +250,29 @@ class Hub:
         return {"run": self.run_id, "hello": self.hello, "runs": self.runs(),
                 "defaults": self.manager.defaults, "launch": self.launch,
                 "events": self.events[-50:], "frame_rate": FRAME_RATE,
-                "decimation": self.decimation}
+                "decimation": self.stream_decimation}
 
 
 class PageOutbox:
     """What one page has still to receive: every control message in order, and at most the
-    newest telemetry batch (older ones are dropped: the page never slows anything)."""
+    newest ``BACKLOG`` telemetry blocks (older ones are dropped, counted in ``dropped``: the
+    page never slows anything)."""
+
+    #: Telemetry blocks a page may have pending (a second of them at ``FRAME_RATE``).
+    BACKLOG = int(FRAME_RATE)
 
     def __init__(self) -> None:
         self.messages: list[str] = []
-        self.telemetry: str | None = None
+        self.telemetry: deque[str] = deque()
         self.dropped = 0
         self.wake = asyncio.Event()
 
     def put(self, text: str, *, droppable: bool) -> None:
         if droppable:
-            self.dropped += self.telemetry is not None
-            self.telemetry = text
+            if len(self.telemetry) >= self.BACKLOG:
+                self.telemetry.popleft()
+                self.dropped += 1
+            self.telemetry.append(text)
         else:
             self.messages.append(text)
         self.wake.set()
@@ -284,9 +282,8 @@ class PageOutbox:
         await self.wake.wait()
         self.wake.clear()
         out, self.messages = self.messages, []
-        if self.telemetry is not None:
-            out.append(self.telemetry)
-            self.telemetry = None
+        out.extend(self.telemetry)
+        self.telemetry.clear()
         return out
 
 
@@ -294,23 +291,21 @@ def _asset(name: str) -> bytes:
     return (resources.files("maglab.ui") / "static" / name).read_bytes()
 
 
-def create_app(manager: RunManager, *, token: str | None = None, decimation: int = 10,
+def create_app(manager: RunManager, *, token: str | None = None, decimation: int | None = None,
                launch: bool = True, attach_run: str | None = None):
     """The Starlette app. ``token``: required on every request and websocket when given
     (query ``?token=`` or header ``X-Maglab-Token``); ``attach_run``: a run id of
-    ``manager`` to show at once (``rig run --ui``)."""
+    ``manager`` to show at once (``rig run --ui``); ``decimation``: the stream keeps every
+    this many samples (default: one per ``SAMPLE_SPACING`` of the run's period)."""
     from starlette.applications import Starlette
     from starlette.responses import FileResponse, HTMLResponse, JSONResponse, Response
     from starlette.routing import Route, WebSocketRoute
     from starlette.websockets import WebSocket, WebSocketDisconnect
 
-    from maglab.experiments.charts import plotly_js
-
     hub = Hub(manager, decimation=decimation, launch=launch)
-    plotly = plotly_js().encode("utf-8")
     assets = {"app.js": ("application/javascript", _asset("app.js")),
-              "app.css": ("text/css", _asset("app.css")),
-              "plotly.min.js": ("application/javascript", plotly)}
+              "strips.js": ("application/javascript", _asset("strips.js")),
+              "app.css": ("text/css", _asset("app.css"))}
 
     def allowed(conn) -> bool:
         if token is None:
@@ -374,7 +369,6 @@ def create_app(manager: RunManager, *, token: str | None = None, decimation: int
         outbox = PageOutbox()
         key = id(ws)
         hub.pages[key] = outbox
-        hub.start_flusher()
         await ws.send_text(json.dumps({"type": "state", **hub.state()}, default=str))
 
         async def sender():
@@ -419,7 +413,6 @@ def create_app(manager: RunManager, *, token: str | None = None, decimation: int
 
     @contextlib.asynccontextmanager
     async def lifespan(_app):
-        hub.start_flusher()
         if attach_run is not None:
             asyncio.create_task(_attach_quietly())
         yield
@@ -456,7 +449,7 @@ def bind_socket(host: str, port: int) -> socket.socket:
 
 
 def serve(manager: RunManager, *, host: str = "127.0.0.1", port: int = 0,
-          launch: bool = True, attach_run: str | None = None, decimation: int = 10,
+          launch: bool = True, attach_run: str | None = None, decimation: int | None = None,
           announce=print) -> None:
     """Serve the page until interrupted; ``announce`` gets the page's URL first of all.
 

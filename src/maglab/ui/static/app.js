@@ -1,20 +1,21 @@
-// maglab live scope: telemetry from the server's websocket drawn with plotly.js, requests to
-// the loop (start, stop, emergency stop, reference, gains, redesign). State is on
-// window.maglab so that tests (and curious users) can read what the page received.
+// maglab live scope: telemetry blocks from the server's websocket (float64 rows, base64) kept
+// in the strip charts' ring buffers (strips.js, the page's own <canvas> charts) and drawn on
+// the next animation frame after each block; requests to the loop (start, stop, emergency
+// stop, reference, gains, redesign). State is on window.maglab so that tests (and curious
+// users) can read what the page received and drew.
 (function () {
   "use strict";
   const params = new URLSearchParams(location.search);
   const token = params.get("token");
   const q = token ? "?token=" + encodeURIComponent(token) : "";
-  const MAX_SECONDS = 60;
+  const MAX_SECONDS = 60;  // kept for the zoom and the longest window
   const S = {
-    hello: null, run: null, launch: true, paused: false, windowS: 10,
-    k: [], t: [], r: [], y: [], u: [], xhat: [],
+    hello: null, run: null, launch: true, paused: false, windowS: 10, decimation: 10,
+    scope: null, lastT: null, blocks: 0, view: null, interacted: false, frameTimes: [],
     estop: null, draw: { n: 0, totalMs: 0, maxMs: 0 }, dirty: false, frames: 0, samples: 0, status: "idle", trip: null, ended: null,
     replies: [], events: [], runs: [], reqId: 0, connected: false,
   };
   window.maglab = S;
-  let nextDraw = 0;  // the earliest time of the next chart draw (see draw)
   const $ = (id) => document.getElementById(id);
   let ws = null;
 
@@ -37,9 +38,38 @@
       .map((s) => s.name + (s.unit ? " [" + s.unit + "]" : ""));
   }
 
+  // The strips of a run, from its hello (the stream's columns, the signal table): position
+  // (reference, measured, estimated) [mm], the other measurements (coil current), the
+  // commands, the other estimates.
+  const COLORS = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#17becf", "#e377c2"];
+  function buildScope(hello, decimation) {
+    const columns = hello.columns || [];
+    const units = {};
+    for (const s of hello.signals || []) units[s.name] = s.unit || "";
+    const pick = (prefix) => columns.filter((c) => c.startsWith(prefix));
+    const meas = pick("y."), cmds = pick("u."), est = pick("x_hat.");
+    const label = (c) => c.slice(c.indexOf(".") + 1);
+    const unit = (cs) => { const u = [...new Set(cs.map((c) => units[label(c)]).filter(Boolean))]; return u.length ? " [" + u.join(", ") + "]" : ""; };
+    const position = [{ name: "reference", column: "r", scale: 1e3, color: "#000", dash: [6, 4] }];
+    if (meas.length) position.push({ name: "measured " + label(meas[0]), column: meas[0], scale: 1e3, color: COLORS[0] });
+    if (est.length) position.push({ name: "estimated " + label(est[0]), column: est[0], scale: 1e3, color: COLORS[1] });
+    const strips = [{ title: "position [mm]", height: 0.37, series: position }];
+    const series = (cs, at) => cs.map((c, i) => ({ name: label(c), column: c, scale: 1, color: COLORS[(at + i) % COLORS.length] }));
+    if (meas.length > 1) strips.push({ title: "measured" + unit(meas.slice(1)), height: 0.2, series: series(meas.slice(1), 2) });
+    if (cmds.length) strips.push({ title: "command" + unit(cmds), height: 0.2, series: series(cmds, 4) });
+    if (est.length > 1) strips.push({ title: "estimates", height: 0.23, series: series(est.slice(1), 5).map((s) => Object.assign(s, { name: "x_hat " + s.name })) });
+    const period = hello.period || 1e-3;
+    const capacity = Math.ceil(MAX_SECONDS / (period * Math.max(1, decimation || 1))) + 2048;
+    const scope = new Scope($("scope"), { capacity: capacity, strips: strips });
+    scope.setColumns(columns);
+    scope.onchange = () => { S.dirty = true; S.interacted = true; };
+    return scope;
+  }
+
   function resetData() {
-    S.k = []; S.t = []; S.r = []; S.y = []; S.u = []; S.xhat = []; S.samples = 0;
+    S.samples = 0; S.lastT = null;
     S.trip = null; S.ended = null; S.dirty = true;
+    S.scope = S.hello ? buildScope(S.hello, S.decimation) : null;
   }
 
   function buildGains(tunable) {
@@ -64,7 +94,7 @@
 
   function setStatus() {
     const el = $("status");
-    const last = S.t.length ? S.t[S.t.length - 1] : null;
+    const last = S.lastT;
     let text = (S.run ? S.run + ": " : "") + S.status;
     if (last !== null) text += "  t = " + last.toFixed(3) + " s";
     if (S.trip) text += "  trip: " + (S.trip.reason || JSON.stringify(S.trip));
@@ -73,17 +103,20 @@
     el.className = "status " + S.status;
   }
 
+  // A block: n rows of `width` telemetry columns (the hello's), float64 little-endian,
+  // row-major, base64.
+  function decodeRows(b64) {
+    const text = atob(b64), bytes = new Uint8Array(text.length);
+    for (let i = 0; i < text.length; i++) bytes[i] = text.charCodeAt(i);
+    return new Float64Array(bytes.buffer);
+  }
+
   function onTelemetry(f) {
-    const n = f.t.length;
-    for (let i = 0; i < n; i++) {
-      S.k.push(f.k[i]); S.t.push(f.t[i]); S.r.push(f.r[i]);
-      S.y.push(f.y[i] || []); S.u.push(f.u[i] || []); S.xhat.push(f.x_hat[i] || []);
-    }
-    S.samples += n;
-    const tl = S.t[S.t.length - 1];
-    let cut = 0;
-    while (cut < S.t.length && S.t[cut] < tl - MAX_SECONDS) cut++;
-    if (cut > 0) for (const key of ["k", "t", "r", "y", "u", "xhat"]) S[key].splice(0, cut);
+    if (!S.scope) return;
+    const rows = decodeRows(f.f64);
+    S.scope.push(rows, f.n, f.width);
+    S.samples += f.n; S.blocks++;
+    S.lastT = S.scope.lastTime();
     S.dirty = true;
     if (S.status === "idle" || S.status === "connected") S.status = "running";
   }
@@ -139,8 +172,7 @@
     const e = S.estop;
     if (!e || e.tripPerf !== null) return;
     e.tripPerf = performance.now(); e.tripWall = Date.now();
-    // the status line is set in this task; the next frame paints it, before any draw
-    nextDraw = Math.max(nextDraw, e.tripPerf + 100);
+    // the status line is set in this task; the next frame paints it
     requestAnimationFrame(() => setTimeout(() => { e.shownPerf = performance.now(); }, 0));
   }
 
@@ -156,12 +188,14 @@
           $("duration").value = f.defaults.duration || "";
         }
         renderRuns(f.runs);
-        if (f.hello) { S.hello = f.hello; S.run = f.run; S.status = "running"; buildGains(f.hello.tunable); }
+        if (f.decimation) S.decimation = f.decimation;
+        if (f.hello) { S.hello = f.hello; S.run = f.run; S.status = "running"; buildGains(f.hello.tunable); resetData(); }
         else S.status = "connected";
         break;
       case "hello":
-        resetData();
         S.hello = f.hello; S.run = f.run.id; S.status = "running";
+        if (f.decimation) S.decimation = f.decimation;
+        resetData();
         buildGains(f.hello.tunable);
         message("showing " + f.run.id, "info");
         break;
@@ -203,60 +237,32 @@
     ws.onclose = () => { S.connected = false; setTimeout(connect, 500); };
   }
 
-  function column(rows, j, scale) {
-    return rows.map((row) => (row && row[j] !== undefined && row[j] !== null) ? row[j] * scale : null);
+  // One chart frame per animation frame in which something changed (a block arrived, the
+  // window, a zoom, the mouse over a strip), none while paused (except for the zoom and the
+  // mouse: a paused chart can still be explored). A draw is a few ms (strips.js); none starts
+  // while an input is pending (the emergency stop's press goes first).
+  const scheduling = navigator.scheduling;
+  function draw() {
+    requestAnimationFrame(draw);
+    if (!S.scope || !S.dirty || (S.paused && !S.interacted)) return;
+    if (scheduling && scheduling.isInputPending && scheduling.isInputPending()) return;
+    S.dirty = false; S.interacted = false;
+    if (!S.paused || !S.view) {
+      const tl = S.lastT === null ? 0 : S.lastT;
+      S.view = S.scope.zoom ? S.scope.zoom.slice() : [tl - S.windowS, tl];
+    } else if (S.scope.zoom) S.view = S.scope.zoom.slice();
+    const stats = S.scope.draw(S.view[0], S.view[1]);
+    S.draw.n++; S.draw.totalMs += stats.ms; S.draw.maxMs = Math.max(S.draw.maxMs, stats.ms);
+    S.frames++;
+    S.frameTimes.push(performance.now());
+    if (S.frameTimes.length > 4000) S.frameTimes.splice(0, 2000);
   }
 
-  // At most 30 frames/s, and at most half of the page's main thread: a draw (Plotly.react) is
-  // one task the browser cannot interrupt, so an input (the emergency stop's press) or a
-  // message (the trip) waits for the one in progress; after a draw of D ms the next one
-  // waits at least D ms, and none starts while an input is pending.
-  const scheduling = navigator.scheduling;
-  function draw(now) {
-    requestAnimationFrame(draw);
-    if (!S.dirty || S.paused || now < nextDraw) return;
-    if (scheduling && scheduling.isInputPending && scheduling.isInputPending()) return;
-    S.dirty = false;
-    // only the samples of the time window are drawn (the page keeps 60 s for the zoom)
-    const tEnd = S.t.length ? S.t[S.t.length - 1] : 0;
-    let i0 = S.t.length;
-    while (i0 > 0 && S.t[i0 - 1] >= tEnd - S.windowS) i0--;
-    const W = { t: S.t.slice(i0), r: S.r.slice(i0), y: S.y.slice(i0), u: S.u.slice(i0), xhat: S.xhat.slice(i0) };
-    const meas = signalNames("measurement");
-    const cmds = signalNames("command");
-    const traces = [
-      { x: W.t, y: W.r.map((v) => v * 1e3), name: "reference", yaxis: "y", line: { dash: "dash", color: "black" } },
-      { x: W.t, y: column(W.y, 0, 1e3), name: "measured " + (meas[0] || "z"), yaxis: "y" },
-    ];
-    const nx = S.xhat.length ? S.xhat[S.xhat.length - 1].length : 0;
-    if (nx) traces.push({ x: W.t, y: column(W.xhat, 0, 1e3), name: "estimated position", yaxis: "y" });
-    const ny = S.y.length ? S.y[S.y.length - 1].length : 0;
-    for (let j = 1; j < ny; j++) traces.push({ x: W.t, y: column(W.y, j, 1), name: meas[j] || ("y" + j), yaxis: "y2" });
-    const nu = S.u.length ? S.u[S.u.length - 1].length : 0;
-    for (let j = 0; j < nu; j++) traces.push({ x: W.t, y: column(W.u, j, 1), name: cmds[j] || ("u" + j), yaxis: "y3" });
-    for (let j = 1; j < nx; j++) traces.push({ x: W.t, y: column(W.xhat, j, 1), name: "x_hat[" + j + "]", yaxis: "y4" });
-    for (const tr of traces) { tr.type = "scatter"; tr.mode = "lines"; }
-    const tl = S.t.length ? S.t[S.t.length - 1] : 0;
-    const layout = {
-      margin: { l: 70, r: 20, t: 20, b: 40 }, showlegend: true, legend: { orientation: "h" },
-      uirevision: "scope",
-      xaxis: { title: { text: "time [s]" }, range: [tl - S.windowS, tl], anchor: "y4" },
-      yaxis: { domain: [0.55, 1.0], title: { text: "position [mm]" } },
-      yaxis2: { domain: [0.37, 0.52], title: { text: "current" } },
-      yaxis3: { domain: [0.19, 0.34], title: { text: "command" } },
-      yaxis4: { domain: [0.0, 0.16], title: { text: "estimates" } },
-    };
-    // tick labels are not measured against the plot's edges: that measuring (a layout of the
-    // page per label) was 40 % of each draw in a headless Chromium profile
-    for (const ax of ["xaxis", "yaxis", "yaxis2", "yaxis3", "yaxis4"]) layout[ax].ticklabeloverflow = "allow";
-    const t0 = performance.now();
-    Plotly.react("scope", traces, layout, { responsive: true, displaylogo: false });
-    const end = performance.now();
-    const ms = end - t0;
-    nextDraw = t0 + Math.max(1000 / 30, 2 * ms) - 2;  // (rAF's jitter)
-    S.draw.n++; S.draw.totalMs += ms; S.draw.maxMs = Math.max(S.draw.maxMs, ms);
-    S.frames++;
-  }
+  // Chart frames drawn per second over the last `seconds` (read by the tests and benchmarks).
+  S.framesPerSecond = function (seconds) {
+    const now = performance.now(), from = now - seconds * 1000;
+    return S.frameTimes.filter((t) => t >= from).length / seconds;
+  };
 
   $("start").onclick = () => send("start", {
     controller: $("controller").value || undefined,
@@ -306,11 +312,9 @@
   $("pause").onclick = () => {
     S.paused = !S.paused;
     $("pause").textContent = S.paused ? "Resume" : "Pause";
-    if (!S.paused) S.dirty = true;
+    S.dirty = true;
   };
-  $("window").onchange = () => { S.windowS = Number($("window").value); S.dirty = true; };
-
-  Plotly.newPlot("scope", [], { margin: { t: 20 } }, { responsive: true, displaylogo: false });
+  $("window").onchange = () => { S.windowS = Number($("window").value); S.dirty = true; S.interacted = true; S.view = null; };
   connect();
   setInterval(refreshRuns, 2000);  // files appear once a run is finalized
   requestAnimationFrame(draw);
