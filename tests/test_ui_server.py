@@ -250,3 +250,19 @@ def test_block_stream_carries_the_same_samples_as_the_lines():
             s.close()
     finally:
         server.close()
+
+
+def test_page_outbox_keeps_control_messages_and_drops_the_oldest_blocks():
+    from maglab.ui.server import PageOutbox
+
+    async def fill_and_take():
+        box = PageOutbox()
+        for i in range(PageOutbox.BACKLOG + 5):
+            box.put(f"block {i}", droppable=True)
+        box.put("trip", droppable=False)
+        return box, await box.take()
+
+    box, out = asyncio.run(fill_and_take())
+    assert out[0] == "trip"  # control messages first, never dropped
+    assert out[1:] == [f"block {i}" for i in range(5, PageOutbox.BACKLOG + 5)]
+    assert box.dropped == 5
