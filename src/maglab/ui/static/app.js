@@ -62,13 +62,14 @@
     const capacity = Math.ceil(MAX_SECONDS / (period * Math.max(1, decimation || 1))) + 2048;
     const scope = new Scope($("scope"), { capacity: capacity, strips: strips });
     scope.setColumns(columns);
-    scope.onchange = () => { S.dirty = true; S.interacted = true; };
+    scope.onchange = () => { S.dirty = true; S.interacted = true; schedule(); };
     return scope;
   }
 
   function resetData() {
     S.samples = 0; S.lastT = null;
     S.trip = null; S.ended = null; S.dirty = true;
+    schedule();
     S.scope = S.hello ? buildScope(S.hello, S.decimation) : null;
   }
 
@@ -119,6 +120,9 @@
     S.lastT = S.scope.lastTime();
     S.dirty = true;
     if (S.status === "idle" || S.status === "connected") S.status = "running";
+    // the status line's time: with the chart's frame, or four times a second while paused
+    if (!S.paused) { S.statusDirty = true; schedule(); }
+    else if (!statusTimer) statusTimer = setTimeout(() => { statusTimer = null; setStatus(); }, 250);
   }
 
   function renderRuns(runs) {
@@ -226,7 +230,7 @@
         else if (f.k !== undefined) message("applied from sample " + f.k, "info");
         break;
     }
-    setStatus();
+    if (f.type !== "telemetry") setStatus();
   }
 
   function connect() {
@@ -241,11 +245,22 @@
   // window, a zoom, the mouse over a strip), none while paused (except for the zoom and the
   // mouse: a paused chart can still be explored). A draw is a few ms (strips.js); none starts
   // while an input is pending (the emergency stop's press goes first).
+  // An animation frame is asked for only when there is something to draw: an idle or paused
+  // page asks for none (a perpetual requestAnimationFrame loop cost headless Chromium a fifth
+  // of a core with nothing drawn: 33 % of a core paused, 11 % without it).
   const scheduling = navigator.scheduling;
-  function draw() {
+  let framePending = false;
+  let statusTimer = null;
+  function schedule() {
+    if (framePending) return;
+    framePending = true;
     requestAnimationFrame(draw);
+  }
+  function draw() {
+    framePending = false;
+    if (S.statusDirty) { S.statusDirty = false; setStatus(); }
     if (!S.scope || !S.dirty || (S.paused && !S.interacted)) return;
-    if (scheduling && scheduling.isInputPending && scheduling.isInputPending()) return;
+    if (scheduling && scheduling.isInputPending && scheduling.isInputPending()) { schedule(); return; }
     S.dirty = false; S.interacted = false;
     if (!S.paused || !S.view) {
       const tl = S.lastT === null ? 0 : S.lastT;
@@ -313,9 +328,9 @@
     S.paused = !S.paused;
     $("pause").textContent = S.paused ? "Resume" : "Pause";
     S.dirty = true;
+    schedule();
   };
-  $("window").onchange = () => { S.windowS = Number($("window").value); S.dirty = true; S.interacted = true; S.view = null; };
+  $("window").onchange = () => { S.windowS = Number($("window").value); S.dirty = true; S.interacted = true; S.view = null; schedule(); };
   connect();
   setInterval(refreshRuns, 2000);  // files appear once a run is finalized
-  requestAnimationFrame(draw);
 })();
