@@ -19,6 +19,7 @@ import os
 import shutil
 import subprocess
 import tempfile
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from maglab.errors import MaglabError
@@ -68,15 +69,21 @@ def cached_objects(compiler: str, flags, sources, *, headers=(), timeout: float 
         objs = [entry / (s.stem + ".o") for s in sources]
         tmp = Path(tempfile.mkdtemp(prefix=".build-", dir=entry.parent))
     try:
-        cmd = [compiler, *flags, "-c", *map(str, sources)]
+        # one compiler process per source, as many at once as there are cores (make -j)
+        def compile_one(src: Path):
+            return subprocess.run([compiler, *flags, "-c", str(src)], cwd=tmp,
+                                  capture_output=True, text=True, timeout=timeout)
+
         try:
-            proc = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True, timeout=timeout)
+            with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
+                procs = list(pool.map(compile_one, sources))
         except subprocess.TimeoutExpired as exc:
             raise MaglabError(f"{compiler}: timed out after {timeout} s on the QP solver's "
                               "sources") from exc
-        if proc.returncode != 0:
+        failed = [p for p in procs if p.returncode != 0]
+        if failed:
             raise MaglabError(f"{compiler} failed on the QP solver's sources: "
-                              f"{proc.stderr.strip()[:3000]}")
+                              f"{failed[0].stderr.strip()[:3000]}")
         try:
             os.replace(tmp, entry)
         except OSError:  # another build put it there first
