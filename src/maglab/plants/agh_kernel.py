@@ -43,18 +43,17 @@ def _time_constant(T_rise, T_fall, k, uc, x3, u):
 
 
 @njit(inline="always", error_model="numpy")
-def _rhs(TH, j, X, U, K):
-    m, k, uc, Lc, a, b = TH[_M, j], TH[_K, j], TH[_UC, j], TH[_LC, j], TH[_A, j], TH[_B, j]
-    x1, x2, x3, u = X[0, j], X[1, j], X[2, j], U[0, j]
-    T = _time_constant(TH[_T, j], TH[_TDOWN, j], k, uc, x3, u)
+def _f(th, x, u):
+    """Seed 000 eqs (3.7)-(3.9): the derivative of ``x`` under ``u`` (tuples of floats)."""
+    m, k, uc, Lc, a, b = th[_M], th[_K], th[_UC], th[_LC], th[_A], th[_B]
+    x1, x2, x3, u0 = x[0], x[1], x[2], u[0]
+    T = _time_constant(th[_T], th[_TDOWN], k, uc, x3, u0)
     den = a * x1 + b
     dL = -Lc * a / (den * den)
-    K[0, j] = x2  # seed 000 eqs (3.7)-(3.9)
-    K[1, j] = TH[_G, j] + dL * x3 * x3 / (2.0 * m)
-    K[2, j] = (-x3 + k * (u + uc)) / T
+    return x2, th[_G] + dL * x3 * x3 / (2.0 * m), (-x3 + k * (u0 + uc)) / T
 
 
-kernel_api.register_lane_rhs(AghKind, _rhs)
+kernel_api.register_rhs(AghKind, _f, theta_size=AGH_THETA.size, states=3, inputs=1)
 
 
 @overload(kernel_api.lane_jacobian, jit_options={"error_model": "numpy"})

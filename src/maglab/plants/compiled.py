@@ -1,4 +1,5 @@
-"""Compiled (numba) right-hand sides, Jacobians and the one compiled RK4 of the plant families.
+"""Compiled (numba) right-hand sides, Jacobians and the two compiled RK4 steps of the plant
+families.
 
 The plants' ``f`` and ``jacobians`` are vectorised numpy code whose per-call overhead (checks,
 broadcasting, ``np.stack``) is tens of microseconds; the simulator's loop and the EKF call them
@@ -11,10 +12,13 @@ plant's own methods at random states, inputs and parameter samples.
 
 Here are the callers' entry points: :func:`rhs_lanes` (every lane of structure-of-arrays
 state), :func:`rhs`, :func:`jacobian`, :func:`evaluate`, :func:`f`, :func:`jac` (one state), and
-:func:`rk4_lanes`, the classical Runge-Kutta step that every compiled integration in maglab
-runs (the simulator's loops, its one-sample step, :func:`rk4`). Lane *modes* choose how a
-caller is specialised: :data:`LANES` (``L`` lanes, the right-hand side one called SIMD loop)
-or :data:`ONE_LANE` (one lane known at compile time: every loop over the lanes folds away).
+the classical Runge-Kutta step in its two forms, the same operations in the same order (so
+the same bits; ``tests/test_plants_compiled_lanes.py``): :func:`rk4_lanes` over the lanes of
+structure-of-arrays state (the batch's loop) and :func:`rk4_state` on one state held in a
+tuple of floats (registers: the single run's loop, the simulator's one-sample step,
+:func:`rk4`). Lane *modes* choose how the loop kernel is specialised: :data:`LANES` (``L``
+lanes, the right-hand side one called SIMD loop) or :data:`ONE_LANE` (one lane known at
+compile time: every loop over the lanes folds away, and the plant runs in tuples).
 
 This module imports numba; ``maglab.plants`` does not import it, so the physics stays light.
 The kernels use numpy's error model: a division by zero (the ball at ``y = 0`` of the Manna
@@ -31,11 +35,21 @@ from numba import njit
 from numba.extending import overload
 
 import maglab._numba_cache  # noqa: F401  (before any @njit(cache=True): the cache folder)
-from maglab.plants.kernel_api import is_kind, lane_jacobian, lane_rhs, lanes_rhs
+from maglab.plants.kernel_api import (
+    input_tuple,
+    is_kind,
+    lane_jacobian,
+    lanes_rhs,
+    state_rhs,
+    state_tuple,
+    theta_tuple,
+)
 from maglab.plants.registry import find_family
+from maglab.plants.state_tuples import add_at, axpy, rk4_combine, store
 
 __all__ = ["kernel_spec", "kernel_module", "rhs", "rhs_lanes", "jacobian", "evaluate", "f", "jac",
-           "rk4", "rk4_lanes", "lane_count", "stage_rhs", "LANES", "ONE_LANE", "Lanes", "OneLane"]
+           "rk4", "rk4_lanes", "rk4_state", "lane_count", "LANES", "ONE_LANE", "Lanes",
+           "OneLane"]
 
 
 def kernel_module(plant):
@@ -72,7 +86,8 @@ _SPECS: dict = {}  # per frozen plant: its kind and parameter vector
 # ---------------------------------------------------------------------- lane modes
 #: ``L`` lanes: loops over ``X.shape[1]``, the right-hand side one SIMD loop called per stage.
 Lanes = namedtuple("Lanes", ["lanes"])
-#: One lane, known to the compiler: every loop over the lanes is one iteration (folded away).
+#: One lane, known to the compiler: every loop over the lanes is one iteration (folded away),
+#: and the plant's state is advanced as a tuple (:func:`rk4_state`).
 OneLane = namedtuple("OneLane", ["lanes"])
 LANES, ONE_LANE = Lanes(0), OneLane(1)
 
@@ -82,29 +97,12 @@ def lane_count(mode, L):  # pragma: no cover - compiled code only
     raise NotImplementedError
 
 
-def stage_rhs(mode, kind, TH, X, U, K):  # pragma: no cover - compiled code only
-    """``K = f(X, U)`` over the lanes of the mode (see :func:`lane_count`)."""
-    raise NotImplementedError
-
-
 @overload(lane_count, inline="always")
 def _lane_count(mode, L):
     if is_kind(mode, OneLane):
         return lambda mode, L: 1
     if is_kind(mode, Lanes):
         return lambda mode, L: L
-    return None
-
-
-@overload(stage_rhs, inline="always")
-def _stage_rhs(mode, kind, TH, X, U, K):
-    if is_kind(mode, OneLane) or is_kind(mode, Lanes):
-        # a call in both modes: inlined into the four RK4 stages (scalar for one lane, SIMD
-        # loops over lanes), the family's runtime variants made LLVM take minutes of CPU over
-        # each loop kernel; the call costs a few ns per stage
-        def impl(mode, kind, TH, X, U, K):
-            rhs_lanes(kind, TH, X, U, K)
-        return impl
     return None
 
 
@@ -121,12 +119,8 @@ def rhs_lanes(kind, TH, X, U, K):
 @njit(cache=True, error_model="numpy")
 def rhs(kind, th, x, u, out):
     """``f(x, u)`` of the plant ``kind`` into ``out`` (1-D arrays, any strides)."""
-    K = np.empty((out.size, 1))
-    lane_rhs(kind, np.ascontiguousarray(th).reshape((th.size, 1)), 0,
-             np.ascontiguousarray(x).reshape((x.size, 1)),
-             np.ascontiguousarray(u).reshape((u.size, 1)), K)
-    for i in range(out.size):
-        out[i] = K[i, 0]
+    store(state_rhs(kind, theta_tuple(kind, th), state_tuple(kind, x), input_tuple(kind, u)),
+          out)
 
 
 @njit(cache=True, error_model="numpy")
@@ -160,38 +154,37 @@ def jac(kind, th, x, u):
     return A
 
 
-# ---------------------------------------------------------------------- RK4, once
+# ---------------------------------------------------------------------- RK4, in two forms
 @njit(inline="always", error_model="numpy")
-def rk4_lanes(mode, kind, TH, X, U, iv, dv, k, h, k1, k2, k3, k4, tmp):
+def rk4_lanes(kind, TH, X, U, iv, dv, k, h, k1, k2, k3, k4, tmp):
     """One classical RK4 step of length ``h`` of every lane of ``X (n, L)``, in place, with
     the input ``U (m, L)`` held; ``dv[0 or j, k]`` is added to the derivative of state ``iv``
     of lane ``j`` (a force disturbance; ``iv < 0``: none); ``k1..k4``, ``tmp`` ``(n, L)``
-    scratch. Every compiled integration of a plant in maglab is this step."""
-    n = X.shape[0]
-    L = lane_count(mode, X.shape[1])
+    scratch. The same operations as :func:`rk4_state` on each lane."""
+    n, L = X.shape
     shared = dv.shape[0] == 1
-    stage_rhs(mode, kind, TH, X, U, k1)
+    rhs_lanes(kind, TH, X, U, k1)
     if iv >= 0:
         for j in range(L):
             k1[iv, j] += dv[0 if shared else j, k]
     for i in range(n):
         for j in range(L):
             tmp[i, j] = X[i, j] + 0.5 * h * k1[i, j]
-    stage_rhs(mode, kind, TH, tmp, U, k2)
+    rhs_lanes(kind, TH, tmp, U, k2)
     if iv >= 0:
         for j in range(L):
             k2[iv, j] += dv[0 if shared else j, k]
     for i in range(n):
         for j in range(L):
             tmp[i, j] = X[i, j] + 0.5 * h * k2[i, j]
-    stage_rhs(mode, kind, TH, tmp, U, k3)
+    rhs_lanes(kind, TH, tmp, U, k3)
     if iv >= 0:
         for j in range(L):
             k3[iv, j] += dv[0 if shared else j, k]
     for i in range(n):
         for j in range(L):
             tmp[i, j] = X[i, j] + h * k3[i, j]
-    stage_rhs(mode, kind, TH, tmp, U, k4)
+    rhs_lanes(kind, TH, tmp, U, k4)
     if iv >= 0:
         for j in range(L):
             k4[iv, j] += dv[0 if shared else j, k]
@@ -200,18 +193,27 @@ def rk4_lanes(mode, kind, TH, X, U, iv, dv, k, h, k1, k2, k3, k4, tmp):
             X[i, j] += (h / 6.0) * (k1[i, j] + 2.0 * k2[i, j] + 2.0 * k3[i, j] + k4[i, j])
 
 
+@njit(nogil=True, error_model="numpy")
+def rk4_state(kind, th, x, u, iv, dv, h):
+    """One classical RK4 step of length ``h`` of the state tuple ``x`` (the kind's
+    :func:`~maglab.plants.kernel_api.state_tuple`) with the input tuple ``u`` held and
+    parameters ``th`` (:func:`~maglab.plants.kernel_api.theta_tuple`); ``dv`` is added to the
+    derivative of state ``iv`` (a force disturbance; ``iv < 0``: none). Returns the new tuple:
+    no memory is touched, the state stays in registers."""
+    k1 = add_at(state_rhs(kind, th, x, u), iv, dv)
+    k2 = add_at(state_rhs(kind, th, axpy(x, 0.5 * h, k1), u), iv, dv)
+    k3 = add_at(state_rhs(kind, th, axpy(x, 0.5 * h, k2), u), iv, dv)
+    k4 = add_at(state_rhs(kind, th, axpy(x, h, k3), u), iv, dv)
+    return rk4_combine(x, h / 6.0, k1, k2, k3, k4)
+
+
 @njit(cache=True, error_model="numpy")
 def rk4(kind, th, x, u, h, steps):
     """``steps`` RK4 steps of length ``h`` from ``x (n,)`` with ``u (m,)`` held (a new array)."""
-    n = x.size
-    X = np.empty((n, 1))
-    for i in range(n):
-        X[i, 0] = x[i]
-    TH = np.ascontiguousarray(th).reshape((th.size, 1))
-    U = np.ascontiguousarray(u).reshape((u.size, 1))
-    k1, k2, k3, k4, tmp = (np.empty((n, 1)), np.empty((n, 1)), np.empty((n, 1)),
-                           np.empty((n, 1)), np.empty((n, 1)))
-    none = np.zeros((1, 1))
+    xt = state_tuple(kind, x)
+    tht, ut = theta_tuple(kind, th), input_tuple(kind, u)
     for _ in range(steps):
-        rk4_lanes(ONE_LANE, kind, TH, X, U, -1, none, 0, h, k1, k2, k3, k4, tmp)
-    return X[:, 0].copy()
+        xt = rk4_state(kind, tht, xt, ut, -1, 0.0, h)
+    out = np.empty(x.size)
+    store(xt, out)
+    return out

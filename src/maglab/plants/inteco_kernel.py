@@ -38,11 +38,11 @@ def kernel_spec(plant):
 
 
 @njit(inline="always", error_model="numpy")
-def _coil_rate(TH, j, Lpos, v, I, U, sign, full):
+def _coil_rate(th, Lpos, v, I, U, sign, full):
     """dI/dt of one coil: eq. (14) with the dead zone (13), or eq. (10) when ``full``.
     ``Lpos = Lz exp(-az d)`` at the coil's distance d; ``sign``: +1 lower coil, -1 upper."""
-    az, L0, LI, aI, bI, R = TH[_AZ, j], TH[_L0, j], TH[_LI, j], TH[_AI, j], TH[_BI, j], TH[_R, j]
-    k, c, Vmin, Umin = TH[_K, j], TH[_C, j], TH[_VMIN, j], TH[_UMIN, j]
+    az, L0, LI, aI, bI, R = th[_AZ], th[_L0], th[_LI], th[_AI], th[_BI], th[_R]
+    k, c, Vmin, Umin = th[_K], th[_C], th[_VMIN], th[_UMIN]
     s = aI * I - bI
     L = L0 + Lpos + LI * vecmath.atan(s)
     N = (k * U + c if U >= Umin else Vmin) - R * I
@@ -56,21 +56,36 @@ def _coil_rate(TH, j, Lpos, v, I, U, sign, full):
 
 
 @njit(inline="always", error_model="numpy")
-def _rhs(TH, j, X, U, K, full, double):
-    """Eqs (10)/(14) with the force of eq. (25), lane ``j``."""
-    m, az, Lz = TH[_M, j], TH[_AZ, j], TH[_LZ, j]
-    z, v, I1 = X[0, j], X[1, j], X[2, j]
-    I2 = X[3, j] if double else TH[_IIDLE, j]
+def _f(th, x, u, full, double):
+    """Eqs (10)/(14) with the force of eq. (25): the derivative of ``x = (z, v, I1, I2)``
+    under ``u = (U1, U2)`` (float tuples; ``I2``, ``U2`` and the last derivative are unused,
+    the latter 0, unless ``double``)."""
+    m, az, Lz = th[_M], th[_AZ], th[_LZ]
+    z, v, I1 = x[0], x[1], x[2]
+    I2 = x[3] if double else th[_IIDLE]
     e1 = Lz * vecmath.exp(-az * z)
-    e2 = TH[_E1E2, j] / e1  # = Lz exp(-az (gap - z)): one division instead of a second exp
-    force = 0.5 * az * (e2 * I2 * I2 - e1 * I1 * I1) + m * TH[_G, j]
+    e2 = th[_E1E2] / e1  # = Lz exp(-az (gap - z)): one division instead of a second exp
+    force = 0.5 * az * (e2 * I2 * I2 - e1 * I1 * I1) + m * th[_G]
     if full:
-        force -= 0.5 * TH[_DRAG, j] * v * abs(v)
-    K[0, j] = v
-    K[1, j] = force / m
-    K[2, j] = _coil_rate(TH, j, e1, v, I1, U[0, j], -1.0, full)
+        force -= 0.5 * th[_DRAG] * v * abs(v)
+    dI2 = _coil_rate(th, e2, v, I2, u[1], 1.0, full) if double else 0.0
+    return v, force / m, _coil_rate(th, e1, v, I1, u[0], -1.0, full), dI2
+
+
+kernel_api.register_tuples(IntecoKind, theta_size=INTECO_THETA.size, states=4, inputs=2)
+_th_col = kernel_api.column(INTECO_THETA.size)
+_x3, _x4, _u2 = kernel_api.column(3), kernel_api.column(4), kernel_api.column(2)
+_store3, _store4 = kernel_api.store_column(3), kernel_api.store_column(4)
+
+
+@njit(inline="always", error_model="numpy")
+def _lane(TH, X, U, K, j, full, double):
+    """Lane ``j`` of :func:`kernel_api.lanes_rhs` (the variant known to the compiler)."""
     if double:
-        K[3, j] = _coil_rate(TH, j, e2, v, I2, U[1, j], 1.0, full)
+        _store4(_f(_th_col(TH, j), _x4(X, j), _u2(U, j), full, True), K, j)
+    else:
+        x = _x3(X, j)
+        _store3(_f(_th_col(TH, j), (x[0], x[1], x[2], 0.0), (U[0, j], 0.0), full, False), K, j)
 
 
 @overload(kernel_api.lanes_rhs, jit_options={"error_model": "numpy", "nogil": True})
@@ -83,27 +98,27 @@ def _lanes_rhs(kind, TH, X, U, K):
         if kind.full:  # the variant chosen once, then one (vectorised) loop over the lanes
             if kind.double:
                 for j in range(L):
-                    _rhs(TH, j, X, U, K, True, True)
+                    _lane(TH, X, U, K, j, True, True)
             else:
                 for j in range(L):
-                    _rhs(TH, j, X, U, K, True, False)
+                    _lane(TH, X, U, K, j, True, False)
         elif kind.double:
             for j in range(L):
-                _rhs(TH, j, X, U, K, False, True)
+                _lane(TH, X, U, K, j, False, True)
         else:
             for j in range(L):
-                _rhs(TH, j, X, U, K, False, False)
+                _lane(TH, X, U, K, j, False, False)
 
     return impl
 
 
-@overload(kernel_api.lane_rhs, inline="always")
-def _lane_rhs(kind, TH, j, X, U, K):
+@overload(kernel_api.state_rhs, jit_options={"error_model": "numpy", "nogil": True})
+def _state_rhs(kind, th, x, u):
     if not kernel_api.is_kind(kind, IntecoKind):
         return None
 
-    def impl(kind, TH, j, X, U, K):
-        _rhs(TH, j, X, U, K, kind.full, kind.double)
+    def impl(kind, th, x, u):
+        return _f(th, x, u, kind.full, kind.double)
 
     return impl
 

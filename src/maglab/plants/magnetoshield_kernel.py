@@ -34,17 +34,18 @@ def kernel_spec(plant):
 
 
 @njit(inline="always", error_model="numpy")
-def _rhs(TH, j, X, U, K):
-    m, R, L, Km, Ke, C, g = (TH[_M, j], TH[_R, j], TH[_L, j], TH[_KM, j], TH[_KE, j],
-                             TH[_C, j], TH[_G, j])
-    y, v, i = X[0, j], X[1, j], X[2, j]
+def _f(th, x, u):
+    """The derivative of ``x`` under ``u`` (tuples of floats)."""
+    m, R, L, Km, Ke, C, g = th[_M], th[_R], th[_L], th[_KM], th[_KE], th[_C], th[_G]
+    y, v, i = x[0], x[1], x[2]
     y4 = y * y * y * y
-    K[0, j] = v
-    K[1, j] = g - Km * i / (m * y4) - C * v  # the dipole force, linear in the current
-    K[2, j] = (U[0, j] - R * i + Ke * v / y4) / L  # the voltage the magnet's motion induces
+    return (v,
+            g - Km * i / (m * y4) - C * v,  # the dipole force, linear in the current
+            (u[0] - R * i + Ke * v / y4) / L)  # the voltage the magnet's motion induces
 
 
-kernel_api.register_lane_rhs(MagnetoShieldKind, _rhs)
+kernel_api.register_rhs(MagnetoShieldKind, _f, theta_size=MAGNETOSHIELD_THETA.size, states=3,
+                        inputs=1)
 
 
 @overload(kernel_api.lane_jacobian, jit_options={"error_model": "numpy"})

@@ -31,15 +31,14 @@ def kernel_spec(plant):
 
 
 @njit(inline="always", error_model="numpy")
-def _rhs(TH, j, X, U, K):
-    R, L, M, g, kf = TH[_R, j], TH[_L, j], TH[_M, j], TH[_G, j], TH[_K, j]
-    i, y = X[0, j], X[1, j]
-    K[0, j] = (U[0, j] - R * i) / L  # seed 003 eq. (3), force constant kf (1 in the seed)
-    K[1, j] = X[2, j]
-    K[2, j] = g - kf * i * i / (M * y)
+def _f(th, x, u):
+    """Seed 003 eq. (3), force constant kf (1 in the seed): the derivative (float tuples)."""
+    R, L, M, g, kf = th[_R], th[_L], th[_M], th[_G], th[_K]
+    i, y = x[0], x[1]
+    return (u[0] - R * i) / L, x[2], g - kf * i * i / (M * y)
 
 
-kernel_api.register_lane_rhs(MannaKind, _rhs)
+kernel_api.register_rhs(MannaKind, _f, theta_size=MANNA_THETA.size, states=3, inputs=1)
 
 
 @overload(kernel_api.lane_jacobian, jit_options={"error_model": "numpy"})

@@ -26,9 +26,13 @@ from __future__ import annotations
 import numba
 import numpy as np
 from numba import njit
+from numba.extending import overload
 
 from maglab.errors import ParameterError
-from maglab.plants.compiled import lane_count, rk4_lanes
+from maglab.plants.compiled import Lanes, OneLane, lane_count, rk4_lanes
+from maglab.plants.kernel_api import input_tuple, is_kind, state_tuple, theta_tuple
+from maglab.plants.state_tuples import store
+from maglab.sim.integrate import rk4_contact
 
 __all__ = ["output_selection", "run_lanes", "standard_normals", "ready_standard_normals",
            "EVENT_CODES"]
@@ -125,6 +129,72 @@ def _hall_position(v, q, coef, xmin, xmax):
     return min(max(coef[q, 2] * b ** coef[q, 3], xmin[q]), xmax[q])
 
 
+def _step_params(mode, kind, th):  # pragma: no cover - compiled code only
+    """The plant parameters as :func:`_sample_step` takes them: ``th (q, L)`` itself
+    (:data:`~maglab.plants.compiled.LANES`) or its one lane as a tuple (``ONE_LANE``: loaded
+    once per run, not per sample)."""
+    raise NotImplementedError
+
+
+@overload(_step_params, inline="always")
+def _step_params_modes(mode, kind, th):
+    if is_kind(mode, OneLane):
+        return lambda mode, kind, th: theta_tuple(kind, th, 0)
+    if is_kind(mode, Lanes):
+        return lambda mode, kind, th: th
+    return None
+
+
+def _sample_step(mode, kind, th, xs, xnext, up, iv, dv, k, h, substeps, ip, lo, hi, clamp, k1,
+                 k2, k3, k4, tmp):  # pragma: no cover - compiled code only
+    """``xnext = xs`` advanced over sample ``k`` (``th`` from :func:`_step_params`):
+    ``substeps`` RK4 steps of length ``h`` with the input ``up`` held, the force disturbance
+    ``dv[0 or j, k]``, contact at ``lo``/``hi`` after each step (``clamp[j]``: the contact
+    after the last); ``k1..tmp`` ``(n, L)`` scratch.
+    :data:`~maglab.plants.compiled.LANES`: :func:`~maglab.plants.compiled.rk4_lanes` on
+    every lane; :data:`~maglab.plants.compiled.ONE_LANE`: the state in registers
+    (:func:`maglab.sim.integrate.rk4_contact`, the one-sample step of ``simulate``'s Python
+    engine too)."""
+    raise NotImplementedError
+
+
+@overload(_sample_step, inline="always")
+def _sample_step_modes(mode, kind, th, xs, xnext, up, iv, dv, k, h, substeps, ip, lo, hi,
+                       clamp, k1, k2, k3, k4, tmp):
+    if is_kind(mode, OneLane):
+        def one(mode, kind, th, xs, xnext, up, iv, dv, k, h, substeps, ip, lo, hi, clamp, k1,
+                k2, k3, k4, tmp):
+            x, c = rk4_contact(kind, th, state_tuple(kind, xs, 0),
+                               input_tuple(kind, up, 0), iv, dv[0, k], h, substeps, ip, lo[0],
+                               hi[0])
+            store(x, xnext, 0)
+            clamp[0] = c
+        return one
+    if not is_kind(mode, Lanes):
+        return None
+
+    def lanes(mode, kind, th, xs, xnext, up, iv, dv, k, h, substeps, ip, lo, hi, clamp, k1, k2,
+              k3, k4, tmp):
+        n, L = xs.shape
+        for i in range(n):
+            for j in range(L):
+                xnext[i, j] = xs[i, j]
+        for _ in range(substeps):
+            rk4_lanes(kind, th, xnext, up, iv, dv, k, h, k1, k2, k3, k4, tmp)
+            for j in range(L):
+                c = 0
+                if xnext[ip, j] < lo[j]:
+                    xnext[ip, j] = lo[j]
+                    xnext[iv, j] = 0.0
+                    c = -1
+                elif xnext[ip, j] > hi[j]:
+                    xnext[ip, j] = hi[j]
+                    xnext[iv, j] = 0.0
+                    c = 1
+                clamp[j] = c
+    return lanes
+
+
 @njit(cache=True, nogil=True, error_model="numpy")
 def run_lanes(mode, kind, inputs):
     """Run the lanes of ``inputs`` (:class:`maglab.sim.kernel_inputs.KernelInputs`) over
@@ -170,6 +240,7 @@ def run_lanes(mode, kind, inputs):
     # computed (never recorded): no gathers over a changing set of lanes.
     xs = np.ascontiguousarray(x0s.T)
     th = np.ascontiguousarray(thetas.T)  # (q, L), as the right-hand sides read it
+    thp = _step_params(mode, kind, th)
     xh = np.ascontiguousarray(xh0s.T)
     xhn = np.empty((n, L))
     xc = np.empty((nc, L))
@@ -265,7 +336,9 @@ def run_lanes(mode, kind, inputs):
                     g = Le[i, q]
                     for j in range(L):
                         xhn[i, j] += g * ybuf[ys, q, j]
-            xh, xhn = xhn, xh
+            for i in range(n):  # a copy, not a swap of the arrays (reference counts)
+                for j in range(L):
+                    xh[i, j] = xhn[i, j]
         # controller input: selected entries of the true state (0), the estimate (1) or
         # the measurements (2), then the reference
         for i in range(nw - 1):
@@ -340,7 +413,9 @@ def run_lanes(mode, kind, inputs):
                     c0 = u0c[q]
                     for j in range(L):
                         xcn[i, j] += b * (u_sat[q, j] - c0)
-        xc, xcn = xcn, xc
+        for i in range(nc):
+            for j in range(L):
+                xc[i, j] = xcn[i, j]
         in_slot = (ucount - 1) % (ctrl_delay + 1)
         out_slot = ucount % (ctrl_delay + 1)
         for i in range(m):
@@ -370,23 +445,9 @@ def run_lanes(mode, kind, inputs):
             for i in range(n):
                 for j in range(L):
                     XH[j, k, i] = xh[i, j]
-        for i in range(n):
-            for j in range(L):
-                xnext[i, j] = xs[i, j]
         # RK4 over one sample, input held, contact after each step
-        for _ in range(substeps):
-            rk4_lanes(mode, kind, th, xnext, up, iv, dv, k, h, k1, k2, k3, k4, tmp)
-            for j in range(L):
-                c = 0
-                if xnext[ip, j] < lo[j]:
-                    xnext[ip, j] = lo[j]
-                    xnext[iv, j] = 0.0
-                    c = -1
-                elif xnext[ip, j] > hi[j]:
-                    xnext[ip, j] = hi[j]
-                    xnext[iv, j] = 0.0
-                    c = 1
-                clamp[j] = c
+        _sample_step(mode, kind, thp, xs, xnext, up, iv, dv, k, h, substeps, ip, lo, hi, clamp,
+                     k1, k2, k3, k4, tmp)
         for i in range(n):
             for j in range(L):
                 xs[i, j] = xnext[i, j]

@@ -18,7 +18,9 @@ from numba import njit
 from scipy.integrate import solve_ivp
 
 from maglab.errors import ParameterError
-from maglab.plants.compiled import ONE_LANE, rk4_lanes
+from maglab.plants.compiled import rk4_state
+from maglab.plants.kernel_api import input_tuple, state_tuple, theta_tuple
+from maglab.plants.state_tuples import get_at, set_at, store
 
 __all__ = ["rk4_sample", "rk4_inplace", "adaptive_sample", "auto_substeps", "check_substeps",
            "RK4_STEP_BOUND"]
@@ -82,35 +84,37 @@ def rk4_sample(f, x, u, dv, Ts, substeps, ip, iv, lo, hi):
     return x, contact
 
 
-@njit(cache=True, error_model="numpy")
-def rk4_inplace(kind, theta, x, u, dv, Ts, substeps, ip, iv, lo, hi, work):
-    """Compiled RK4 over one sample: ``x`` (contiguous) is advanced in place, ``work`` is a
-    ``(5, n)`` scratch array, ``dv`` is added to the velocity derivative (row ``iv``); returns
-    the contact flag. The step is :func:`maglab.plants.compiled.rk4_lanes` on one lane, the
-    same the compiled loop runs; :func:`rk4_sample` is the Python engine's (tested equal)."""
-    n = x.size
-    h = Ts / substeps
-    X = x.reshape((n, 1))
-    TH = np.ascontiguousarray(theta).reshape((theta.size, 1))
-    U = np.ascontiguousarray(u).reshape((u.size, 1))
-    k1 = work[0].reshape((n, 1))
-    k2 = work[1].reshape((n, 1))
-    k3 = work[2].reshape((n, 1))
-    k4 = work[3].reshape((n, 1))
-    tmp = work[4].reshape((n, 1))
-    dvs = np.full((1, 1), dv)
+@njit(nogil=True, error_model="numpy")
+def rk4_contact(kind, th, x, u, iv, dv, h, substeps, ip, lo, hi):
+    """``substeps`` RK4 steps of length ``h`` (:func:`maglab.plants.compiled.rk4_state`) of
+    the state tuple ``x`` with the input tuple ``u`` held and ``dv`` added to the derivative
+    of state ``iv``, the ball stopped at ``lo`` (coil) or ``hi`` (floor) after each: position
+    ``ip`` held there, velocity ``iv`` zeroed. Returns ``(x, contact)`` (-1 coil, 0 free, +1
+    floor after the last step). The single run's compiled loop and :func:`rk4_inplace` run
+    this; the batch's loop runs the same steps on its lanes."""
     contact = 0
     for _ in range(substeps):
-        rk4_lanes(ONE_LANE, kind, TH, X, U, iv, dvs, 0, h, k1, k2, k3, k4, tmp)
+        x = rk4_state(kind, th, x, u, iv, dv, h)
+        z = get_at(x, ip)
         contact = 0
-        if x[ip] < lo:
-            x[ip] = lo
-            x[iv] = 0.0
+        if z < lo:
+            x = set_at(set_at(x, ip, lo), iv, 0.0)
             contact = -1
-        elif x[ip] > hi:
-            x[ip] = hi
-            x[iv] = 0.0
+        elif z > hi:
+            x = set_at(set_at(x, ip, hi), iv, 0.0)
             contact = 1
+    return x, contact
+
+
+@njit(cache=True, error_model="numpy")
+def rk4_inplace(kind, theta, x, u, dv, Ts, substeps, ip, iv, lo, hi, work):
+    """Compiled RK4 over one sample: ``x`` (1-D) is advanced in place by
+    :func:`rk4_contact` (``dv`` added to the velocity derivative, row ``iv``); returns the
+    contact flag. ``work`` is not used (the state is advanced in registers; kept for the
+    callers). :func:`rk4_sample` is the Python engine's (tested equal)."""
+    xt, contact = rk4_contact(kind, theta_tuple(kind, theta), state_tuple(kind, x),
+                              input_tuple(kind, u), iv, dv, Ts / substeps, substeps, ip, lo, hi)
+    store(xt, x)
     return contact
 
 
