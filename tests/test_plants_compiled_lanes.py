@@ -12,7 +12,8 @@ from maglab.plants import get_plant
 from maglab.plants.compiled import kernel_spec, rhs, rhs_lanes
 
 CONFIGS = [("inteco-rig", {}), ("inteco", {"model": "full"}), ("inteco", {"coils": "double"}),
-           ("inteco", {"model": "full", "coils": "double"}), ("manna", {}), ("agh", {})]
+           ("inteco", {"model": "full", "coils": "double"}), ("manna", {}), ("agh", {}),
+           ("magnetoshield", {})]
 
 
 @njit(error_model="numpy")

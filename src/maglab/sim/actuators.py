@@ -14,6 +14,7 @@ import numpy as np
 
 from maglab.errors import ParameterError
 from maglab.plants.registry import find_family
+from maglab.sim.run_cache import memo
 
 __all__ = ["Actuator", "Disturbance", "default_actuator"]
 
@@ -58,10 +59,20 @@ def default_actuator(plant) -> Actuator:
     """Saturation to the plant's input bounds and the D/A converter of its family record
     (:attr:`maglab.plants.family.PlantFamily.actuator`; none for a family without one or a
     plant of no registered family)."""
-    lo, hi = plant.input_bounds
-    family = find_family(plant)
-    quantum = None if family is None else family.default_actuator(plant).quantum
-    return Actuator(lo, hi, quantum=quantum)
+    def compute():
+        lo, hi = plant.input_bounds
+        family = find_family(plant)
+        quantum = None if family is None else family.default_actuator(plant).quantum
+        actuator = Actuator(np.array(lo, dtype=float), np.array(hi, dtype=float),
+                            quantum=quantum)
+        actuator.u_min.setflags(write=False)  # shared by every run of the plant
+        actuator.u_max.setflags(write=False)
+        return actuator
+
+    return memo(_DEFAULTS, plant, compute)  # a frozen record of a frozen plant
+
+
+_DEFAULTS: dict = {}
 
 
 @dataclass(frozen=True)

@@ -36,10 +36,11 @@ from maglab.sim.integrate import (
 )
 from maglab.sim.kernel_inputs import characteristic_code
 from maglab.sim.kernels import has_kernel, mechanics, python_rhs
+from maglab.sim.run_cache import is_pure_reference, memo, plant_facts, reference_samples
 from maglab.sim.sensors import SensorModel
 from maglab.sim.setpoints import setpoint_warnings
 from maglab.sim.trajectory import Event, Trajectory
-from maglab.sim.verdict import DEFAULT_LIMITS, VerdictLimits, judge
+from maglab.sim.verdict import DEFAULT_LIMITS, VerdictLimits, judge, judged_window
 from maglab.validation import real, real_array
 
 __all__ = ["ClosedLoop", "simulate", "compiled_plan", "SIM_METHODS", "ENGINES"]
@@ -131,9 +132,10 @@ def simulate(plant, loop: ClosedLoop, reference, *, duration: float | None = Non
         raise ParameterError(f"simulate: limits must be a VerdictLimits, got {limits!r}")
     Ts, duration = check_loop(plant, loop, reference, duration, who="simulate")
     steps = int(round(duration / Ts))
-    n, m = len(plant.states), len(plant.inputs)
+    facts = plant_facts(plant)
+    n, m = facts.n, facts.m
     ip, iv, mass = mechanics(plant)
-    lo, hi = plant.position_bounds
+    lo, hi = facts.position_bounds
     platform = real(platform, who="simulate:", name="platform", optional=True)
     loss_time = real(loss_time, who="simulate:", name="loss_time", positive=True)
     if not isinstance(stop_on_loss, bool | np.bool_):
@@ -158,8 +160,7 @@ def simulate(plant, loop: ClosedLoop, reference, *, duration: float | None = Non
     est_x0 = (np.array(op0.x) if estimator_x0 is None else
               real_array(estimator_x0, who="simulate:", name="estimator_x0", shape=(n,)))
     refs, dvs, dus = _sampled_signals(loop, reference, steps, Ts, mass, m)
-    warnings = ([] if loop.sensors is None else
-                setpoint_warnings(plant, refs, sensors=loop.sensors))
+    warnings = _setpoint_warnings(plant, loop, reference, refs, Ts)
     setup = RunSetup(plant=plant, loop=loop, x0=x, est_x0=est_x0, u_init=np.array(op0.u),
                      refs=refs, dvs=dvs, dus=dus, rng=rng, Ts=Ts, substeps=substeps, ip=ip,
                      iv=iv, lo=float(lo), hi=float(hi), stop_on_loss=bool(stop_on_loss),
@@ -178,17 +179,19 @@ def simulate(plant, loop: ClosedLoop, reference, *, duration: float | None = Non
     T, X, Y, XH, U, R, events, status, contact, solve_times = rec
     if status == "ok" and contact != 0:
         status = "stuck-to-coil" if contact < 0 else "levitation-lost"
+    window = (memo(_WINDOWS, (reference, T.size, Ts, limits.settle_time),
+                   lambda: judged_window(T, R, settle_time=limits.settle_time))
+              if is_pure_reference(reference) else None)
     verdict = judge(T, X[:, ip], R, U, actuator.u_min, actuator.u_max, travel=travel,
-                    base_status=status, limits=limits)
+                    base_status=status, limits=limits, window=window)
     status = verdict["status"]
     wall = _time.perf_counter() - wall0
     diagnostics = getattr(loop.controller, "diagnostics", None)  # MPC: fallback counts
     return Trajectory(
         time=T, states=X, measurements=Y, estimates=XH, inputs=U, reference=R,
         events=tuple(events), status=status, plant=plant.name,
-        state_names=tuple(s.name for s in plant.states),
-        input_names=tuple(s.name for s in plant.inputs),
-        output_names=tuple(s.name for s in plant.outputs),
+        state_names=facts.state_names, input_names=facts.input_names,
+        output_names=facts.output_names,
         position_index=ip, Ts=Ts, u_min=actuator.u_min, u_max=actuator.u_max,
         solve_times=np.array(solve_times) if solve_times else None,
         info={"wall_time": wall, "method": method,
@@ -224,35 +227,36 @@ class RunSetup:
     loss_steps: int
 
 
-def _memo(table: dict, key, compute):
-    """``compute()`` remembered under ``key`` (recomputed when the key is not hashable); a
-    small bounded table: the per-call set-up of repeated runs of the same plant."""
-    try:
-        return table[key]
-    except KeyError:
-        pass
-    except TypeError:  # an unhashable plant or sensor model: no memo
-        return compute()
-    value = compute()
-    if len(table) >= 64:
-        table.clear()
-    table[key] = value
-    return value
-
-
 _OPS: dict = {}
 _SUBSTEPS: dict = {}
+_WINDOWS: dict = {}
+_WARNINGS: dict = {}
+
+
+def _setpoint_warnings(plant, loop, reference, refs, Ts: float) -> list[str]:
+    """:func:`setpoint_warnings` of the run's set points (remembered for maglab's own
+    references: they depend on the plant, the sensors and the reference alone)."""
+    if loop.sensors is None:
+        return []
+
+    def compute():
+        return setpoint_warnings(plant, refs, sensors=loop.sensors)
+
+    if not is_pure_reference(reference):
+        return compute()
+    return list(memo(_WARNINGS, (plant, loop.sensors, reference, refs.size, Ts),
+                     lambda: tuple(compute())))
 
 
 def _operating_point(plant, position: float):
     """``equilibrium(plant, position=position)``, remembered per (plant, position): the plants
     are frozen and their equilibria pure (the caller only reads it)."""
-    return _memo(_OPS, (plant, position), lambda: equilibrium(plant, position=position))
+    return memo(_OPS, (plant, position), lambda: equilibrium(plant, position=position))
 
 
 def _default_substeps(plant, position: float, Ts: float) -> int:
     """:func:`auto_substeps` at the equilibrium at ``position``, remembered."""
-    return _memo(_SUBSTEPS, (plant, position, Ts),
+    return memo(_SUBSTEPS, (plant, position, Ts),
                  lambda: auto_substeps(plant, _operating_point(plant, position), Ts))
 
 
@@ -277,7 +281,7 @@ def check_loop(plant, loop: ClosedLoop, reference, duration, *, who: str):
     if duration is None:
         duration = float(getattr(reference, "duration", 5.0))
     duration = real(duration, who=f"{who}:", name="duration (seconds)", positive=True)
-    p = len(plant.outputs)
+    p = plant_facts(plant).p
     if loop.sensors is not None and len(loop.sensors.outputs) != p:
         raise ParameterError(
             f"SensorModel has {len(loop.sensors.outputs)} outputs, the plant gives {p}"
@@ -298,8 +302,8 @@ def _routing(plant, loop):
     output-feedback controller reads the estimated values of its outputs (the rig's PID-with-KF
     runs).
     """
-    outs = [s.name for s in plant.outputs]
-    states = [s.name for s in plant.states]
+    facts = plant_facts(plant)
+    outs, states = list(facts.output_names), list(facts.state_names)
     ctrl, est = loop.controller, loop.estimator
 
     def indices(names, pool, what):
@@ -333,8 +337,12 @@ def _sampled_signals(loop, reference, steps: int, Ts: float, mass: float, m: int
 def sampled_inputs(loop, reference, steps: int, Ts: float, m: int):
     """``(r, forces, du)``: the reference [m], the force disturbance signals [N] (a list, in
     the loop's order) and the input disturbances ``(steps, m)`` at every sample."""
-    times = np.arange(steps) * Ts
-    refs = _sampled(reference, times, "reference")
+    times = np.arange(steps) * Ts if loop.disturbances else None
+    # maglab's references are frozen: their samples are remembered (and copied, so that the
+    # caller owns them)
+    refs = reference_samples(reference, steps, Ts,
+                             lambda: _sampled(reference, np.arange(steps) * Ts,
+                                              "reference")).copy()
     forces, dus = [], np.zeros((steps, m))
     for d in loop.disturbances:
         values = _sampled(d.signal, times, "disturbance")
@@ -464,11 +472,11 @@ def compiled_plan(plant, loop, *, method: str = "rk4"):
     if kernel_spec(plant) is None:  # e.g. an AGH plant with another inductance law
         return None, (f"the {family.name} family's kernel does not cover {plant.name}'s "
                       "parameters (its own f runs)")
-    idx = _memo(_SELECTIONS, plant, lambda: output_selection(plant))
+    idx = memo(_SELECTIONS, plant, lambda: output_selection(plant))
     if idx is None:
         return None, f"{plant.name}'s output map h is not a selection of states"
     if loop.sensors is not None:
-        names = [o.name for o in plant.outputs]
+        names = plant_facts(plant).output_names
         for q, s in enumerate(loop.sensors.outputs):
             if characteristic_code(s.characteristic) is None:
                 out = names[q] if q < len(names) else f"output {q}"
@@ -486,8 +494,19 @@ def compiled_plan(plant, loop, *, method: str = "rk4"):
     if est is not None and eform is None:
         return None, (f"the estimator {type(est).__name__} is not linear "
                       "(linear_form() is None)")
+    # the routing and the forms' checks depend on the plant and the two design objects alone
+    # (their forms are read-only): remembered per (plant, controller, estimator, forms), the
+    # entry holding the forms so that their ids stay theirs
+    key = (plant, ctrl, est, id(cform), id(eform))
+    return memo(_PLANS, key, lambda: (_checked_plan(plant, loop, idx, cform, eform),
+                                      cform, eform))[0], ""
+
+
+def _checked_plan(plant, loop, idx, cform, eform):
+    """The ``ready`` tuple of :func:`compiled_plan` from the forms, after their shape checks."""
     est_idx, src, ctrl_idx = _routing(plant, loop)
-    n, m = len(plant.states), len(plant.inputs)
+    facts = plant_facts(plant)
+    n, m = facts.n, facts.m
     if cform.Dc.shape != (m, ctrl_idx.size + 1):
         raise ParameterError(
             f"the controller's linear form maps {cform.Dc.shape[1]} signals to "
@@ -504,9 +523,10 @@ def compiled_plan(plant, loop, *, method: str = "rk4"):
         Le = np.zeros((eform.Le.shape[0], idx.size))
         Le[:, est_idx] = eform.Le
         eform = EstimatorForm(Ae=eform.Ae, Be=eform.Be, Le=Le, ce=eform.ce)
-    return (idx, cform, eform, src, ctrl_idx), ""
+    return (idx, cform, eform, src, ctrl_idx)
 
 
+_PLANS: dict = {}
 _SELECTIONS: dict = {}
 
 
@@ -526,7 +546,7 @@ def _run_compiled(setup: RunSetup, ready):
     ctrl.reset()
     if est is not None:
         est.reset(setup.est_x0.copy())
-    steps, p = setup.refs.size, len(plant.outputs)
+    steps, p = setup.refs.size, plant_facts(plant).p
     kind, theta = kernel_spec(plant)
     inputs = kernel_inputs(
         plant, loop, ready, runs=1, refs=setup.refs, dv=setup.dvs[None, :], du=setup.dus,

@@ -22,6 +22,7 @@ import numpy as np
 
 from maglab.plants.sensors import INVERSE_GRID, HallPositionSensor, PolynomialPositionSensor
 from maglab.sim.actuators import default_actuator
+from maglab.sim.run_cache import memo, plant_facts
 
 __all__ = ["PlantLanes", "SensorInputs", "EstimatorInputs", "ControllerInputs",
            "ActuatorInputs", "RunInputs", "LoopOutputs", "KernelInputs", "kernel_inputs",
@@ -158,7 +159,7 @@ def _own(a, dtype=float) -> np.ndarray:
 
 
 def _sensor_inputs(plant, loop, out_idx) -> SensorInputs:
-    p = len(plant.outputs)
+    p = plant_facts(plant).p
     outs = loop.sensors.outputs if loop.sensors is not None else ()
     inf = np.inf
     stds = np.array([s.noise_std for s in outs]) if outs else np.zeros(p)
@@ -219,22 +220,20 @@ def kernel_inputs(plant, loop, ready, *, runs: int, refs, dv, du, Ts: float, sub
     per lane; ``output_runs`` lanes of outputs (default ``runs``; 0: the caller gives each chunk
     its own, :func:`loop_outputs`).
     """
-    out_idx, cf, ef, source, index = ready
-    n, m, p = len(plant.states), len(plant.inputs), len(plant.outputs)
+    facts = plant_facts(plant)
+    n, m, p = facts.n, facts.m, facts.p
     steps = int(refs.size)
     ip = int(plant.position_index)
     actuator = loop.actuator or default_actuator(plant)
     lanes_plant = PlantLanes(np.tile(_own(theta), (runs, 1)), np.tile(_own(x0), (runs, 1)),
                              np.full(runs, float(lo)), np.full(runs, float(hi)), ip, ip + 1)
-    has_est = ef is not None
-    est = EstimatorInputs(
-        has_est, np.tile(_own(est_x0), (runs, 1)),
-        *((_own(ef.Ae), _own(ef.Be), _own(ef.Le), _own(ef.ce)) if has_est else
-          (np.zeros((n, n)), np.zeros((n, m)), np.zeros((n, p)), np.zeros(n))))
-    ctrl = ControllerInputs(int(source), _own(index, np.int64), _own(cf.Ac), _own(cf.Bc),
-                            _own(cf.Cc), _own(cf.Dc), _own(cf.w0), _own(cf.u0), _own(cf.xc0),
-                            _own(cf.Bs), _own(cf.Fc), _own(cf.windup, np.bool_),
-                            _own(cf.u_min), _own(cf.u_max))
+    # the sensor, estimator and controller records depend on the plant and the design alone,
+    # and the kernel only reads them: built once per (plant, plan, sensor model, delay), the
+    # entry holding the plan and the sensor model so that their ids stay theirs
+    key = (plant, id(ready), id(loop.sensors), int(loop.measurement_delay))
+    sensors, est_forms, ctrl = memo(_CONSTANT, key, lambda: (
+        *_constant_records(plant, loop, ready, n=n, m=m, p=p), ready, loop.sensors))[:3]
+    est = EstimatorInputs(ready[2] is not None, np.tile(_own(est_x0), (runs, 1)), *est_forms)
     act = ActuatorInputs(np.tile(_own(actuator.u_min), (runs, 1)),
                          np.tile(_own(actuator.u_max), (runs, 1)),
                          float(actuator.quantum or 0.0), int(loop.control_delay),
@@ -243,6 +242,20 @@ def kernel_inputs(plant, loop, ready, *, runs: int, refs, dv, du, Ts: float, sub
                     int(substeps), bool(stop_on_loss), int(loss_steps))
     out = loop_outputs(runs if output_runs is None else output_runs, steps, n=n, m=m, p=p,
                        record_states=record_states, record_measurements=record_measurements,
-                       has_estimator=has_est, events=events)
-    return KernelInputs(lanes_plant, _sensor_inputs(plant, loop, out_idx), est, ctrl, act, run,
-                        out)
+                       has_estimator=est.on, events=events)
+    return KernelInputs(lanes_plant, sensors, est, ctrl, act, run, out)
+
+
+_CONSTANT: dict = {}
+
+
+def _constant_records(plant, loop, ready, *, n: int, m: int, p: int):
+    """``(SensorInputs, (Ae, Be, Le, ce), ControllerInputs)`` of the plan ``ready``."""
+    out_idx, cf, ef, source, index = ready
+    est_forms = ((_own(ef.Ae), _own(ef.Be), _own(ef.Le), _own(ef.ce)) if ef is not None else
+                 (np.zeros((n, n)), np.zeros((n, m)), np.zeros((n, p)), np.zeros(n)))
+    ctrl = ControllerInputs(int(source), _own(index, np.int64), _own(cf.Ac), _own(cf.Bc),
+                            _own(cf.Cc), _own(cf.Dc), _own(cf.w0), _own(cf.u0), _own(cf.xc0),
+                            _own(cf.Bs), _own(cf.Fc), _own(cf.windup, np.bool_),
+                            _own(cf.u_min), _own(cf.u_max))
+    return _sensor_inputs(plant, loop, out_idx), est_forms, ctrl

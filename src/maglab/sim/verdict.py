@@ -225,12 +225,16 @@ def judge_runs(numbers, *, travel, limits: VerdictLimits = DEFAULT_LIMITS) -> li
 
 
 def judge(time, position, reference, inputs, u_min, u_max, *, travel: float,
-          base_status: str = "ok", limits: VerdictLimits = DEFAULT_LIMITS) -> dict:
+          base_status: str = "ok", limits: VerdictLimits = DEFAULT_LIMITS,
+          window: JudgedWindow | None = None) -> dict:
     """The verdict of one run (see the module docstring): ``base_status`` is the engine's
     (``ok`` or one of :data:`LOSS_STATUSES`, which is kept: the window is still measured).
 
     ``time, position, reference (N,)``, ``inputs (N, m)``, ``u_min, u_max (m,)``, ``travel``
-    [m]. Returns the dict of :func:`judge_runs` with ``window_s`` (judged time [s])."""
+    [m]; ``window``: :func:`judged_window` of ``time`` and ``reference`` at
+    ``limits.settle_time`` when the caller has it (``simulate`` remembers it per reference),
+    else computed. Returns the dict of :func:`judge_runs` with ``window_s`` (judged time
+    [s])."""
     if base_status not in ("ok",) + LOSS_STATUSES:
         raise ParameterError(f"judge: base status must be ok or one of "
                              f"{', '.join(LOSS_STATUSES)}, got {base_status!r}")
@@ -238,7 +242,8 @@ def judge(time, position, reference, inputs, u_min, u_max, *, travel: float,
     z = np.asarray(position, dtype=float)
     r = np.asarray(reference, dtype=float)
     Ts = float(t[1] - t[0]) if t.size > 1 else 0.0
-    window = judged_window(t, r, settle_time=limits.settle_time)
+    if window is None:
+        window = judged_window(t, r, settle_time=limits.settle_time)
     numbers = run_numbers(window, z[None, :], np.asarray(inputs)[None], r, u_min, u_max, Ts=Ts)
     verdict = judge_runs(numbers, travel=travel, limits=limits)[0]
     if base_status != "ok":

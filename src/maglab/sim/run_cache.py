@@ -1,0 +1,89 @@
+"""What a run's set-up computes from the plant, the design and the reference alone, remembered.
+
+``simulate`` around the compiled loop spent ~2.5 ms of Python per call (issue 12) on work that
+repeated runs of one plant, design and reference redo identically: the plant's signal counts
+and bounds, the sampled reference and the verdict's window, the compiled plan and the loop's
+constant records. Each table here is keyed by frozen, hashable values (the plant, maglab's own
+reference objects, the sensor model) or by the identity of an immutable object that the entry
+itself holds (a design's read-only linear form, a cached array), so that a hit returns exactly
+what a fresh computation would; anything unhashable is computed afresh. Cached arrays are
+read-only (a caller copies what it hands on). Tables are small and bounded (cleared at 64
+entries).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+__all__ = ["memo", "PlantFacts", "plant_facts", "reference_samples", "is_pure_reference"]
+
+_LIMIT = 64
+
+
+def memo(table: dict, key, compute):
+    """``compute()`` remembered under ``key`` (recomputed when the key is not hashable)."""
+    try:
+        return table[key]
+    except KeyError:
+        pass
+    except TypeError:  # an unhashable plant, reference or sensor model: no memo
+        return compute()
+    value = compute()
+    if len(table) >= _LIMIT:
+        table.clear()
+    table[key] = value
+    return value
+
+
+class PlantFacts(NamedTuple):
+    """A plant's sizes, names and bounds (its properties rebuild their tuples at every call)."""
+
+    n: int
+    m: int
+    p: int
+    state_names: tuple[str, ...]
+    input_names: tuple[str, ...]
+    output_names: tuple[str, ...]
+    position_bounds: tuple[float, float]
+
+
+_FACTS: dict = {}
+
+
+def plant_facts(plant) -> PlantFacts:
+    """The :class:`PlantFacts` of ``plant`` (frozen plants: remembered per plant)."""
+
+    def compute():
+        states, inputs, outputs = plant.states, plant.inputs, plant.outputs
+        lo, hi = plant.position_bounds
+        return PlantFacts(len(states), len(inputs), len(outputs),
+                          tuple(s.name for s in states), tuple(s.name for s in inputs),
+                          tuple(s.name for s in outputs), (float(lo), float(hi)))
+
+    return memo(_FACTS, plant, compute)
+
+
+def is_pure_reference(reference) -> bool:
+    """Whether ``reference`` is one of maglab's frozen reference objects
+    (:mod:`maglab.sim.references`), whose samples depend on its fields alone; a user's own
+    function may change between calls and is sampled afresh every time."""
+    return type(reference).__module__ == "maglab.sim.references"
+
+
+_SAMPLES: dict = {}
+
+
+def reference_samples(reference, steps: int, Ts: float, sample):
+    """``sample()`` (the reference at the ``steps`` sample times, read-only), remembered per
+    ``(reference, steps, Ts)`` for :func:`is_pure_reference` references."""
+    if not is_pure_reference(reference):
+        return sample()
+
+    def compute():
+        values = np.array(sample(), dtype=float)
+        values.setflags(write=False)
+        return values
+
+    return memo(_SAMPLES, (reference, int(steps), float(Ts)), compute)
