@@ -73,19 +73,45 @@ def _f(th, x, u, full, double):
 
 
 kernel_api.register_tuples(IntecoKind, theta_size=INTECO_THETA.size, states=4, inputs=2)
-_th_col = kernel_api.column(INTECO_THETA.size)
-_x3, _x4, _u2 = kernel_api.column(3), kernel_api.column(4), kernel_api.column(2)
-_store3, _store4 = kernel_api.store_column(3), kernel_api.store_column(4)
+
+
+# The lanes' transcription of the same equations, on the arrays (``TH[:, j]``, ``X[:, j]``):
+# built on ``_f`` through tuples of the lane's columns, the four variants' SIMD loops took
+# numba's front end twice as long to compile (12 -> 27 s of CPU); the two are checked equal to
+# the last bit by tests/test_plants_compiled_lanes.py and tests/test_sim_one_lane.py.
+@njit(inline="always", error_model="numpy")
+def _lane_coil_rate(TH, j, Lpos, v, I, U, sign, full):
+    """:func:`_coil_rate` of lane ``j`` (the same operations)."""
+    az, L0, LI, aI, bI, R = TH[_AZ, j], TH[_L0, j], TH[_LI, j], TH[_AI, j], TH[_BI, j], TH[_R, j]
+    k, c, Vmin, Umin = TH[_K, j], TH[_C, j], TH[_VMIN, j], TH[_UMIN, j]
+    s = aI * I - bI
+    L = L0 + Lpos + LI * vecmath.atan(s)
+    N = (k * U + c if U >= Umin else Vmin) - R * I
+    if not full:
+        return N / L
+    q = 1.0 + s * s
+    d1 = LI * aI / q
+    d2 = -2.0 * LI * aI * aI * s / (q * q)
+    L_z = sign * az * Lpos
+    return (N - L_z * v * I) / (0.5 * d2 * I * I + 2.0 * d1 * I + L)
 
 
 @njit(inline="always", error_model="numpy")
-def _lane(TH, X, U, K, j, full, double):
-    """Lane ``j`` of :func:`kernel_api.lanes_rhs` (the variant known to the compiler)."""
+def _lane(TH, j, X, U, K, full, double):
+    """:func:`_f` of lane ``j`` into ``K[:, j]`` (the same operations)."""
+    m, az, Lz = TH[_M, j], TH[_AZ, j], TH[_LZ, j]
+    z, v, I1 = X[0, j], X[1, j], X[2, j]
+    I2 = X[3, j] if double else TH[_IIDLE, j]
+    e1 = Lz * vecmath.exp(-az * z)
+    e2 = TH[_E1E2, j] / e1
+    force = 0.5 * az * (e2 * I2 * I2 - e1 * I1 * I1) + m * TH[_G, j]
+    if full:
+        force -= 0.5 * TH[_DRAG, j] * v * abs(v)
+    K[0, j] = v
+    K[1, j] = force / m
+    K[2, j] = _lane_coil_rate(TH, j, e1, v, I1, U[0, j], -1.0, full)
     if double:
-        _store4(_f(_th_col(TH, j), _x4(X, j), _u2(U, j), full, True), K, j)
-    else:
-        x = _x3(X, j)
-        _store3(_f(_th_col(TH, j), (x[0], x[1], x[2], 0.0), (U[0, j], 0.0), full, False), K, j)
+        K[3, j] = _lane_coil_rate(TH, j, e2, v, I2, U[1, j], 1.0, full)
 
 
 @overload(kernel_api.lanes_rhs, jit_options={"error_model": "numpy", "nogil": True})
@@ -98,16 +124,16 @@ def _lanes_rhs(kind, TH, X, U, K):
         if kind.full:  # the variant chosen once, then one (vectorised) loop over the lanes
             if kind.double:
                 for j in range(L):
-                    _lane(TH, X, U, K, j, True, True)
+                    _lane(TH, j, X, U, K, True, True)
             else:
                 for j in range(L):
-                    _lane(TH, X, U, K, j, True, False)
+                    _lane(TH, j, X, U, K, True, False)
         elif kind.double:
             for j in range(L):
-                _lane(TH, X, U, K, j, False, True)
+                _lane(TH, j, X, U, K, False, True)
         else:
             for j in range(L):
-                _lane(TH, X, U, K, j, False, False)
+                _lane(TH, j, X, U, K, False, False)
 
     return impl
 

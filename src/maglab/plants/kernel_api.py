@@ -25,8 +25,9 @@ function of tuples of floats, ``f(th, x, u) -> dx``; both entry points below are
 
 :func:`is_kind` is the test every overload uses. :func:`register_rhs` registers the first
 three and ``lanes_rhs`` from a family's ``f``; a family with model variants (Inteco) registers
-``state_rhs`` and ``lanes_rhs`` itself (its lanes loop chosen per variant) and the tuples with
-:func:`register_tuples`.
+``state_rhs`` and ``lanes_rhs`` itself (its lanes loop chosen per variant, on an array
+transcription of the same equations: built on the tuples, its four SIMD loops doubled the
+compile) and the tuples with :func:`register_tuples`.
 """
 
 from __future__ import annotations
