@@ -2,6 +2,7 @@
 ``solve_ivp`` per sample, on the same loop, in the same run.
 
     .venv/bin/python benchmarks/bench_sim.py [--repeats 5] [--duration 10] [--seed 1]
+                                             [--cpu-pairs 60]
 
 The loop (issue 4, "Speed"): the ``inteco-rig`` preset at 10 mm, the rig's LQI and Kalman
 filter (:mod:`maglab.experiments.designs`), Ts = 1 ms, the rig's sensor noise (seed 001
@@ -32,7 +33,9 @@ trajectories must agree to the accuracy of each integrator:
     ``vecmath`` exp/atan, contact), end to end (its outputs allocated, its noise drawn); its
     states, readings, estimates and inputs are checked equal to ``simulate``'s, and maglab's
     ratio to it is printed (issue 12: at most 1.2x), with the Python time of ``simulate``
-    around its kernel (``Trajectory.info["kernel_time"]``).
+    around its kernel (``Trajectory.info["kernel_time"]``); and the same pairs in the thread's
+    own CPU time (``--cpu-pairs``, best of them: on a loaded machine wall time includes the
+    waits for a core).
 Also printed: python-control's own cost per sample (an update that returns its state), the
 floor under any update function run by ``input_output_response``; maglab's error with one
 RK4 sub-step; and the same run through the kernel prototyped in ``bench_sim_batch.py`` (the
@@ -395,6 +398,8 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5, help="maglab runs per round")
     parser.add_argument("--duration", type=float, default=10.0, help="simulated time [s]")
     parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--cpu-pairs", type=int, default=60,
+                        help="maglab / limit pairs timed in thread CPU time")
     parser.add_argument("--adaptive", action="store_true",
                         help="also check against maglab's adaptive reference (slow)")
     args = parser.parse_args()
@@ -490,6 +495,22 @@ def main() -> None:
           f"of the pairs; target <= 1.2x); limit equals simulate to {limit_dev:.1e} (states, "
           f"readings, estimates, inputs); maglab's Python around its kernel "
           f"{np.median(setup_t) * 1e3:.2f} ms a call")
+    # the same pairs in the thread's own CPU time (time.thread_time): on a loaded machine the
+    # wall times above include the time the process waited for a core; this does not
+    cpu_ours, cpu_limit = [], []
+    for _ in range(args.cpu_pairs):
+        gc.collect()
+        c0 = time.thread_time()
+        pb.simulate()
+        cpu_ours.append(time.thread_time() - c0)
+        gc.collect()
+        c0 = time.thread_time()
+        run_limit(pb)
+        cpu_limit.append(time.thread_time() - c0)
+    print(f"thread CPU time, best of {args.cpu_pairs} pairs: maglab {min(cpu_ours) * 1e3:.2f} ms, "
+          f"hand-written limit {min(cpu_limit) * 1e3:.2f} ms, maglab / limit "
+          f"{min(cpu_ours) / min(cpu_limit):.2f}x (median of the pairs "
+          f"{np.median(np.array(cpu_ours) / np.array(cpu_limit)):.2f}x)")
     ivp = [n for n, _ in peers if n.startswith("solve_ivp")]
     accurate = [n for n in ivp if np.max(np.abs(results[n] - z_ref)) <= 1e-8]
     if accurate:
