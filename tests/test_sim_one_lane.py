@@ -19,7 +19,7 @@ CONFIGS = [("inteco-rig", {}), ("inteco", {"model": "full"}), ("inteco", {"coils
            ("magnetoshield", {})]
 
 
-@njit(error_model="numpy")
+@njit(cache=True, error_model="numpy")  # cached: the suite reuses compiled kernels
 def _lanes_rk4(kind, TH, X, U, h, steps):
     n, L = X.shape
     k1, k2, k3, k4, tmp = (np.empty((n, L)), np.empty((n, L)), np.empty((n, L)),
