@@ -1,6 +1,7 @@
 # maglab: the two commands of the README.
 #   make run   - the main job: the controller comparison on the inteco-rig preset (out/)
-#   make test  - lint and the test suite (in parallel, the real-time tests after it, alone)
+#   make test  - lint, the compiled kernels into the cache on every core (maglab precompile),
+#                the test suite (in parallel, the real-time tests after it, alone)
 PYTHON ?= python3.11
 VENV   := .venv
 BIN    := $(VENV)/bin
@@ -22,8 +23,10 @@ run: $(STAMP)
 lint: $(STAMP)
 	$(BIN)/ruff check .
 
+# the kernels compiled once on every core (instead of by each test worker and subprocess),
 # the suite on every core, then the real-time runs alone (they measure deadlines)
 test: lint
+	$(BIN)/maglab precompile
 	MPLBACKEND=Agg $(BIN)/python -m pytest -n auto --dist loadfile -m "not realtime"
 	MPLBACKEND=Agg $(BIN)/python -m pytest -m realtime
 
