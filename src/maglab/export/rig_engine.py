@@ -12,8 +12,13 @@ start (``x0``, ``u_init``), as the runtime's :meth:`~maglab.rig.stepper.Stepper.
 
 Online changes (gains, another design, a redesign): the new design is exported and compiled
 into a library of its own (a new prefix, so an MPC's static OSQP workspace is its own) by
-:meth:`CStepper.prepare`, off the loop's thread and at the ordinary scheduling policy; the
-loop then only swaps the loaded step in. The swap is bumpless as the runtime's: the estimate
+:meth:`CStepper.prepare` in a build worker, a child process (:mod:`maglab.rig.worker`: in
+the loop's process a builder thread preempted while it held the interpreter lock kept the loop
+waiting, and the ball was lost); the builder thread only loads the built library, briefly at a
+real-time priority below the loop's (:func:`~maglab.rig.realtime.loading_priority`), and the
+loop then swaps the loaded step in. A design that cannot be sent to the worker (an MPC holds
+its solver module) is exported and compiled on the builder thread at the ordinary policy.
+The swap is bumpless as the runtime's: the estimate
 and the previous input carry over; for a controller with a linear form the new states are
 corrected by :func:`~maglab.rig.stepper.bumpless_states` (written into the new ``xc``) so that
 its first command is the held one; an MPC or a gain-scheduled PID starts from its ``init``,
@@ -33,13 +38,14 @@ import numpy as np
 from maglab.errors import DesignError, ParameterError
 from maglab.export.api import export_c, measurement_routing
 from maglab.export.host import HostController, compile_shared
-from maglab.rig.realtime import ordinary_priority
+from maglab.rig.realtime import loading_priority, ordinary_priority
 from maglab.rig.stepper import (
     RUNTIME_ENGINE,
     bumpless_states,
     check_rig_design,
     initial_point,
 )
+from maglab.rig.worker import BuildWorker, NotSendable
 
 __all__ = ["C_ENGINE", "CEngine", "CStepper", "ENGINE_NAMES", "rig_engine"]
 
@@ -47,17 +53,23 @@ __all__ = ["C_ENGINE", "CEngine", "CStepper", "ENGINE_NAMES", "rig_engine"]
 ENGINE_NAMES = ("runtime", "c")
 
 
+def build_library(output_names, controller, estimator, *, prefix: str, work: Path):
+    """Export ``controller`` (+ ``estimator``) and compile it in ``work``: ``(export,
+    library path)`` (the slow part of a change; the build worker's job)."""
+    ex = export_c(controller, estimator, prefix=prefix)
+    missing = [n for n in ex.measurement_names if n not in output_names]
+    if missing:
+        raise DesignError(f"--engine c: the export reads {missing[0]!r}, which the rig does "
+                          f"not measure ({', '.join(output_names)})")
+    return ex, compile_shared(ex, work)
+
+
 class _Module:
     """One compiled export of ``controller`` (+ the run's estimator), loaded."""
 
-    def __init__(self, plant, controller, estimator, *, prefix: str, work: Path) -> None:
-        ex = export_c(controller, estimator, prefix=prefix)
+    def __init__(self, plant, controller, estimator, ex, library) -> None:
         outputs = [s.name for s in plant.outputs]
-        missing = [n for n in ex.measurement_names if n not in outputs]
-        if missing:
-            raise DesignError(f"--engine c: the export reads {missing[0]!r}, which the rig does "
-                              f"not measure ({', '.join(outputs)})")
-        self.host = HostController(ex, compile_shared(ex, work))
+        self.host = HostController(ex, library)
         self.controller = controller
         self.kind = ex.kind
         self.y_index = np.array([outputs.index(n) for n in ex.measurement_names],
@@ -81,8 +93,9 @@ class CStepper:
     engine = "c"
 
     def __init__(self, plant, controller, estimator, *, x0=None, u_init=None,
-                 work_dir=None) -> None:
+                 work_dir=None, worker: BuildWorker | None = None) -> None:
         check_rig_design(controller, estimator)
+        self._worker = worker  # the changes' build worker (started at the first change)
         self.plant = plant
         self.estimator = estimator
         self._est_form = getattr(estimator, "linear_form", lambda: None)()
@@ -100,8 +113,8 @@ class CStepper:
             raise ParameterError(f"--engine c: the estimator's states "
                                  f"({', '.join(estimator.state_names)}) are not the plant's "
                                  f"({', '.join(states)})")
-        try:
-            self._use(self.prepare(controller))
+        try:  # the start is built here: no loop is running yet
+            self._use(self._load(controller, *self._build(controller, here=True)))
         except BaseException:
             self.close()
             raise
@@ -109,13 +122,29 @@ class CStepper:
 
     # ------------------------------------------------------------ the module
     def prepare(self, controller) -> _Module:
-        """Export, compile and load ``controller`` with the run's estimator (seconds for an
-        MPC: OSQP's code generation): the slow part of a change, done off the loop."""
+        """Export and compile ``controller`` with the run's estimator in the build worker
+        (seconds for an MPC: OSQP's code generation), then load it: the slow part of a
+        change, called on a builder thread (module docstring)."""
         check_rig_design(controller, self.estimator)
+        return self._load(controller, *self._build(controller))
+
+    def _build(self, controller, *, here: bool = False):
         prefix = f"maglab_rig{next(self._serial)}"
+        args = ([s.name for s in self.plant.outputs], controller, self.estimator)
+        kwargs = {"prefix": prefix, "work": self._work / prefix}
+        if not here:
+            if self._worker is None:
+                self._worker = BuildWorker()
+            try:
+                return self._worker.call(build_library, *args, **kwargs)
+            except NotSendable:
+                pass  # built on this thread below (module docstring)
         with ordinary_priority():
-            return _Module(self.plant, controller, self.estimator, prefix=prefix,
-                           work=self._work / prefix)
+            return build_library(*args, **kwargs)
+
+    def _load(self, controller, ex, library) -> _Module:
+        with loading_priority():
+            return _Module(self.plant, controller, self.estimator, ex, library)
 
     def _use(self, mod: _Module) -> None:
         self._mod = mod
@@ -186,7 +215,11 @@ class CStepper:
         self._use(new)
 
     def close(self) -> None:
-        """Remove the generated sources and libraries (the loaded ones stay mapped)."""
+        """Stop the build worker; remove the generated sources and libraries (the loaded ones
+        stay mapped)."""
+        if self._worker is not None:
+            self._worker.close()
+            self._worker = None
         if self._own_work:
             shutil.rmtree(self._work, ignore_errors=True)
 
@@ -197,7 +230,14 @@ class CEngine:
     name = "c"
 
     def make(self, plant, controller, estimator, *, x0=None, u_init=None) -> CStepper:
-        return CStepper(plant, controller, estimator, x0=x0, u_init=u_init)
+        """The C step of a run; its build worker starts now (before the loop pins its core
+        and takes the real-time policy), so that its imports overlap the run's setup."""
+        worker = BuildWorker()
+        try:
+            return CStepper(plant, controller, estimator, x0=x0, u_init=u_init, worker=worker)
+        except BaseException:
+            worker.close()
+            raise
 
 
 C_ENGINE = CEngine()

@@ -19,7 +19,12 @@ import sys
 import time
 
 __all__ = ["sleep_until", "enter_realtime", "leave_realtime", "RealtimeState",
-           "helper_thread_priority", "join_the_loops_cpu", "ordinary_priority"]
+           "helper_thread_priority", "join_the_loops_cpu", "ordinary_priority",
+           "loading_priority", "LOADING_PRIORITY"]
+
+#: SCHED_FIFO priority of a builder thread's short in-process step (below the helpers' 10 and
+#: the loop's 50): :func:`loading_priority`.
+LOADING_PRIORITY = 5
 
 CLOCK_MONOTONIC = 1
 TIMER_ABSTIME = 1
@@ -185,6 +190,39 @@ def ordinary_priority():
         yield
     finally:
         if lowered:
+            try:
+                os.sched_setscheduler(0, before[0], before[1])
+            except OSError:
+                pass
+
+
+@contextlib.contextmanager
+def loading_priority(priority: int = LOADING_PRIORITY):
+    """Run a short, bounded block of a builder thread (loading a library the build worker made:
+    a few ms of interpreter work) at SCHED_FIFO ``priority`` (below the helper threads and the
+    loop), with ``SCHED_RESET_ON_FORK`` (a process it started would run at the ordinary
+    policy), then put its policy back. At the ordinary policy an ordinary process may preempt
+    the thread while it holds the interpreter lock, and the loop then waits for the lock until
+    the thread runs again (priority inversion; :mod:`maglab.rig.worker`). Never for long work:
+    real-time threads of a core share its real-time budget (``sched_rt_runtime_us``), and a
+    long one would get the loop throttled with it. Refused (no permission): the block runs
+    as it is."""
+    try:
+        before = (os.sched_getscheduler(0), os.sched_getparam(0))
+    except (AttributeError, OSError):
+        yield
+        return
+    raised = False
+    try:
+        flags = os.SCHED_FIFO | getattr(os, "SCHED_RESET_ON_FORK", 0)
+        os.sched_setscheduler(0, flags, os.sched_param(priority))
+        raised = True
+    except OSError:
+        pass
+    try:
+        yield
+    finally:
+        if raised:
             try:
                 os.sched_setscheduler(0, before[0], before[1])
             except OSError:
