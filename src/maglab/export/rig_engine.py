@@ -38,7 +38,7 @@ import numpy as np
 from maglab.errors import DesignError, ParameterError
 from maglab.export.api import export_c, measurement_routing
 from maglab.export.host import HostController, compile_shared
-from maglab.rig.realtime import loading_priority, ordinary_priority
+from maglab.rig.realtime import loading_priority, loop_cpu, ordinary_priority
 from maglab.rig.stepper import (
     RUNTIME_ENGINE,
     bumpless_states,
@@ -134,7 +134,7 @@ class CStepper:
         kwargs = {"prefix": prefix, "work": self._work / prefix}
         if not here:
             if self._worker is None:
-                self._worker = BuildWorker()
+                self._worker = BuildWorker(preload=(__name__,), avoid_cpu=loop_cpu())
             try:
                 return self._worker.call(build_library, *args, **kwargs)
             except NotSendable:
@@ -232,7 +232,7 @@ class CEngine:
     def make(self, plant, controller, estimator, *, x0=None, u_init=None) -> CStepper:
         """The C step of a run; its build worker starts now (before the loop pins its core
         and takes the real-time policy), so that its imports overlap the run's setup."""
-        worker = BuildWorker()
+        worker = BuildWorker(preload=(__name__,), avoid_cpu=loop_cpu())
         try:
             return CStepper(plant, controller, estimator, x0=x0, u_init=u_init, worker=worker)
         except BaseException:

@@ -306,23 +306,29 @@ class ControlServer(threading.Thread):
             self._send(c, {**base, "ok": False, "error": " ".join(str(exc).split())})
 
     def _build(self, c: _Client, base: dict, op: str, req: dict) -> None:
-        """A builder thread: the new controller, prepared by the run's engine, at the ordinary
-        policy (:func:`maglab.rig.realtime.ordinary_priority`) on the loop's core, which it
-        inherits from the server (:func:`maglab.rig.realtime.join_the_loops_cpu`): there it
-        runs, and holds the interpreter, only while the loop sleeps, and a stall of another
-        core cannot stop the loop on the lock; a C compiler it starts inherits both."""
-        from maglab.rig.realtime import ordinary_priority
+        """A builder thread on the loop's core (inherited from the server,
+        :func:`maglab.rig.realtime.join_the_loops_cpu`: a stall of another core cannot stop
+        the loop on the interpreter lock). A gain change (a copy of the controller with new
+        gains: milliseconds) runs at :func:`~maglab.rig.realtime.loading_priority`, so that no
+        ordinary process preempts it while it holds the lock (the loop would wait: priority
+        inversion); a design (``load_controller``, ``redesign``: up to seconds of work) at the
+        ordinary policy (:func:`~maglab.rig.realtime.ordinary_priority`; a long real-time job
+        would spend the core's real-time budget). The engine's ``prepare`` then does the slow
+        part (the C engine in its build worker process, :mod:`maglab.rig.worker`)."""
+        from maglab.rig.realtime import loading_priority, ordinary_priority
 
-        with ordinary_priority():
-            try:
+        short = op in ("set_gains", "set_reference")
+        try:
+            with loading_priority() if short else ordinary_priority():
                 change = self._change(op, req)
-                if change.kind == "controller":
+            if change.kind == "controller":
+                with ordinary_priority():
                     change.value = self.state.prepare(change.value)
-                self.built.append((c, base, change, None))
-            except (MaglabError, ValueError, TypeError, KeyError, OSError) as exc:
-                self.built.append((c, base, None, " ".join(str(exc).split())))
-            except Exception as exc:  # noqa: BLE001 - a builder's bug is the request's error
-                self.built.append((c, base, None, f"{type(exc).__name__}: {exc}"))
+            self.built.append((c, base, change, None))
+        except (MaglabError, ValueError, TypeError, KeyError, OSError) as exc:
+            self.built.append((c, base, None, " ".join(str(exc).split())))
+        except Exception as exc:  # noqa: BLE001 - a builder's bug is the request's error
+            self.built.append((c, base, None, f"{type(exc).__name__}: {exc}"))
         self.wake()
 
     def _take_built(self) -> None:

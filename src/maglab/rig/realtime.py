@@ -20,7 +20,7 @@ import time
 
 __all__ = ["sleep_until", "enter_realtime", "leave_realtime", "RealtimeState",
            "helper_thread_priority", "join_the_loops_cpu", "ordinary_priority",
-           "loading_priority", "LOADING_PRIORITY"]
+           "loading_priority", "LOADING_PRIORITY", "loop_cpu"]
 
 #: SCHED_FIFO priority of a builder thread's short in-process step (below the helpers' 10 and
 #: the loop's 50): :func:`loading_priority`.
@@ -90,6 +90,11 @@ class RealtimeState:
         return {"granted": self.granted, "refused": self.refused}
 
 
+def loop_cpu() -> int:
+    """The CPU the loop takes by default (:func:`enter_realtime`): the last one allowed."""
+    return sorted(os.sched_getaffinity(0))[-1]
+
+
 def enter_realtime(*, priority: int = 50, cpu: int | None = None, lock_memory: bool = True,
                    fifo: bool = True) -> RealtimeState:
     """GC off, a short GIL switch interval (the loop thread gets the interpreter back within
@@ -103,7 +108,7 @@ def enter_realtime(*, priority: int = 50, cpu: int | None = None, lock_memory: b
     try:
         allowed = sorted(os.sched_getaffinity(0))
         st.affinity = allowed
-        target = allowed[-1] if cpu is None else cpu
+        target = loop_cpu() if cpu is None else cpu
         os.sched_setaffinity(0, {target})
         st.granted.append(f"cpu {target}")
     except (AttributeError, OSError) as exc:
@@ -151,7 +156,7 @@ def join_the_loops_cpu() -> None:
     drops. On the loop's core a stall stops both (and the virtual rig, whose clock skips it),
     and at its lower SCHED_FIFO priority the helper runs only while the loop sleeps."""
     try:
-        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[-1]})
+        os.sched_setaffinity(0, {loop_cpu()})
     except (AttributeError, OSError):
         pass
 

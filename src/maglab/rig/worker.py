@@ -1,16 +1,19 @@
 """A build worker: a child process that runs the slow part of an online change (export a
 design to C and compile it) so that none of it runs in the loop's process.
 
-Why a process and not a thread: the loop thread shares the interpreter lock with every thread
-of its process. A builder thread at the ordinary policy that holds the lock when an ordinary
-process preempts it keeps the real-time loop waiting for the lock until the scheduler runs the
-builder again (priority inversion: the lock has no priority inheritance). Measured on this
-2-core machine with three busy processes on the loop's core (``benchmarks/bench_rig.py
---rebuilds``): during an in-process C rebuild the loop woke 2-9 ms late every other sample for
-~80 ms, the PID lost the ball to the magnet and the run tripped on the envelope, never on the
-overrun rule (the misses were not consecutive). A child process has its own interpreter: its
-work cannot hold the loop's lock, and it runs at the ordinary policy wherever the OS puts it
-(it is started before the loop pins its core), as build tools run beside a real-time target.
+Why a process, and why off the loop's core. Measured on this 2-core machine (two busy
+processes on the loop's core, ``benchmarks/bench_rig.py --rebuilds``): while the C compiler of
+an online change ran on the loop's core (it inherited the core of the builder thread that
+started it), the loop woke 2-9 ms late every other sample for the whole build, the PID lost the
+ball to the magnet and the run tripped on the envelope (never on the overrun rule: the misses
+were not consecutive). This kernel is built without preemption (``CONFIG_PREEMPT_NONE``): a
+process in the kernel (the compiler's exec, page faults, memory mapping, exit) is not preempted
+by the real-time loop until it leaves the kernel, whatever its priority. Busy processes in user
+space are preempted at once, so other load on the core costs little. A builder thread at the
+ordinary policy is a second hazard: preempted while it holds the interpreter lock, it keeps
+the loop waiting for the lock (priority inversion). The worker is a process of its own (its
+own interpreter lock) pinned to the other cores (``avoid_cpu``), at the ordinary policy, as
+build tools run beside a real-time target.
 
 Protocol: length-prefixed pickles over the child's stdin/stdout, one job at a time:
 ``(function, args, kwargs)`` in, ``(True, result)`` or ``(False, exception)`` out (re-raised in
@@ -67,16 +70,19 @@ def _receive(fd: int):
 
 
 class BuildWorker:
-    """One child process (``python -m maglab.rig.worker``) running jobs in turn; started at
-    construction (its imports overlap the caller's setup), stopped by :meth:`close`.
-    ``call`` is thread-safe (jobs are serialized)."""
+    """One child process (``python -m maglab.rig.worker MODULE ...``) running jobs in turn;
+    started at construction, it imports the ``preload`` modules (those of its jobs' functions)
+    at once, so that they overlap the caller's setup instead of delaying the first job; stopped
+    by :meth:`close`. ``call`` is thread-safe (jobs are serialized)."""
 
-    def __init__(self) -> None:
+    def __init__(self, *, preload: tuple[str, ...] = (), avoid_cpu: int | None = None) -> None:
         env = dict(os.environ)
         src = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
         env["PYTHONPATH"] = src + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH")
                                    else "")
-        self._proc = subprocess.Popen([sys.executable, "-m", "maglab.rig.worker"],
+        if avoid_cpu is not None:
+            env["MAGLAB_WORKER_AVOID_CPU"] = str(int(avoid_cpu))
+        self._proc = subprocess.Popen([sys.executable, "-m", "maglab.rig.worker", *preload],
                                       stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env)
         self._lock = threading.Lock()
         #: jobs run so far (the benchmark counts them)
@@ -119,11 +125,17 @@ class BuildWorker:
                 pass
 
 
-def _serve() -> None:
-    """The child: jobs from stdin until it closes."""
-    try:  # every core: a worker started from a pinned thread must not share the loop's
-        os.sched_setaffinity(0, set(range(os.cpu_count() or 1)))
-    except (AttributeError, OSError):
+def _serve(preload) -> None:
+    """The child: the ``preload`` modules imported, then jobs from stdin until it closes."""
+    import importlib
+
+    for name in preload:
+        importlib.import_module(name)
+    avoid = os.environ.pop("MAGLAB_WORKER_AVOID_CPU", None)
+    others = set(range(os.cpu_count() or 1)) - ({int(avoid)} if avoid else set())
+    try:  # every core but the loop's (module docstring); a single core: that one
+        os.sched_setaffinity(0, others)
+    except (AttributeError, OSError, ValueError):
         pass
     fd_in, fd_out = sys.stdin.fileno(), sys.stdout.fileno()
     sys.stdout = sys.stderr  # a job's prints must not corrupt the replies
@@ -145,4 +157,4 @@ def _serve() -> None:
 
 
 if __name__ == "__main__":
-    _serve()
+    _serve(sys.argv[1:])
