@@ -4,6 +4,7 @@ CPU hog on the other core (issue 15, "Speed").
     PYTHONPATH=src .venv/bin/python benchmarks/bench_rig.py [--duration 60] [--designs lqi,mpc]
         [--estimator kf] [--engines runtime,c] [--conditions quiet,hog] [--no-peers]
     PYTHONPATH=src .venv/bin/python benchmarks/bench_rig.py --page [--duration 60]
+    PYTHONPATH=src .venv/bin/python benchmarks/bench_rig.py --rebuilds 6 [--hogs 2]
 
 For each design (LQI + KF, MPC + KF) and each condition (quiet; a busy-loop process pinned to
 the core the loop does not use) the script starts ``maglab rig virtual inteco-rig`` as a
@@ -29,6 +30,13 @@ without and then with the live page open: its server (``python -m maglab.ui --at
 process of its own) and a real headless Chromium (Debian's, driven by Playwright from another
 process) streaming at the page's frame rate; prints the loop's figures for both and what the
 page drew (frames/s, samples received, Plotly's draw time).
+
+``--rebuilds N`` (issue 15, the C engine's online changes): ``maglab rig run --engine c`` (PID
++ KF, a process of its own) against the virtual rig process with ``--hogs`` busy processes at
+the ordinary policy on the loop's core, and N recompiled gain changes (kp -160 / -150, 0.3 s
+apart); for each change, from the request to the swap: the loop's late wake-ups (> 1 ms), the
+longest one, the missed rows (the most in a row) and the position's range; then the run's end.
+Run it with ``PYTHONPATH`` on another checkout to compare two versions on the same machine.
 """
 
 from __future__ import annotations
@@ -248,6 +256,72 @@ def page_comparison(plant, designs: list[str], duration: float) -> None:
 
 
 
+def rebuilds(n_changes: int, hogs: int) -> None:
+    """``--rebuilds`` (module docstring)."""
+    import tempfile
+    from pathlib import Path
+
+    from maglab.rig.tune import ControlClient
+
+    out = Path(tempfile.mkdtemp(prefix="bench-rebuilds-"))
+    cpu = _loop_cpu()
+    vr = VirtualRigProcess("inteco-rig")
+    hog_procs = [subprocess.Popen([sys.executable, "-c", HOG, str(cpu)]) for _ in range(hogs)]
+    cmd = [sys.executable, "-m", "maglab", "rig", "run", "--rig", vr.url, "--engine", "c",
+           "--controller", "pid-antiwindup", "--reference", "10mm", "--duration", "120s",
+           "--watchdog", "500", "--out", str(out), "--control", "127.0.0.1:0"]
+    host = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    try:
+        address = None
+        for line in host.stdout:
+            if "control endpoint on" in line:
+                address = line.split("control endpoint on", 1)[1].strip()
+                break
+        if address is None:
+            raise SystemExit("the host did not start")
+        client = ControlClient(address, timeout=120)
+        time.sleep(2.0)
+        asked = []
+        for i in range(n_changes):
+            t = time.monotonic()
+            k_req = client.call({"op": "status"})["k"]
+            a = client.call({"op": "set_gains", "gains": {"kp": -160 if i % 2 == 0 else -150}},
+                            timeout=120)
+            asked.append((k_req, a.get("k"), time.monotonic() - t, a.get("error")))
+            if not a.get("ok"):
+                break
+            time.sleep(0.3)
+        else:
+            client.call({"op": "stop"})
+        client.close()
+        host.communicate(timeout=60)
+    finally:
+        if host.poll() is None:
+            host.kill()
+        for h in hog_procs:
+            h.kill()
+            h.wait()
+        vr.stop()
+    side = json.loads(next(out.glob("*-*.json")).read_text())
+    d = np.load(next(out.glob("*.npz")))
+    k, late, missed = d["k"].astype(int), d["wake_latency"] * 1e6, d["missed"] > 0
+    for k_req, k_swap, dt, err in asked:
+        sel = (k >= k_req) & (k <= (k_swap if k_swap is not None else k.max()))
+        run = best = 0
+        for x in missed[sel]:
+            run = run + 1 if x else 0
+            best = max(best, run)
+        end = f"swapped at k {k_swap}" if k_swap is not None else err
+        print(f"change at k {k_req}: {end} after "
+              f"{dt:.2f} s; late wake-ups (> 1 ms) {int((late[sel] > 1000).sum())}, longest "
+              f"{late[sel].max() / 1e3:.1f} ms; missed rows {int(missed[sel].sum())} (most in "
+              f"a row {best}); position {d['y_z'][sel].min() * 1e3:.2f}.."
+              f"{d['y_z'][sel].max() * 1e3:.2f} mm", flush=True)
+    print(f"run: {side['status']}, trip {side['trip'] and side['trip']['reason']}, "
+          f"{side['timing']['misses']} misses in {side['timing']['samples']} samples "
+          f"({hogs} busy processes on cpu {cpu})")
+
+
 def _line(r) -> str:
     return (f"status {r['status']} ({r['trip']}), samples {r['samples']}, misses {r['misses']} "
             f"({r['miss_pct']:.3f} %), wake-up us p50/p99/max {_f(r['wake'], 'p50')}/"
@@ -270,11 +344,17 @@ def main() -> None:
     ap.add_argument("--engines", default="runtime", help="runtime, c or runtime,c")
     ap.add_argument("--conditions", default="quiet,hog", help="quiet, hog or quiet,hog")
     ap.add_argument("--no-peers", action="store_true", help="skip the peer loops")
+    ap.add_argument("--rebuilds", type=int, default=0,
+                    help="N recompiled gain changes of the C engine under --hogs on its core")
+    ap.add_argument("--hogs", type=int, default=2)
     ap.add_argument("--page", action="store_true",
                     help="the loop without and with the live page open in headless Chromium")
     args = ap.parse_args()
     plant = get_plant("inteco-rig")
     print(f"stall probe (bare SCHED_FIFO loop, 5 s): {stall_probe()}")
+    if args.rebuilds:
+        rebuilds(args.rebuilds, args.hogs)
+        return
     if args.page:
         page_comparison(plant, args.designs.split(","), args.duration)
         print(f"stall probe (bare SCHED_FIFO loop, 5 s): {stall_probe()}")

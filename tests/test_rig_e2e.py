@@ -372,16 +372,17 @@ def test_c_engine_runs_the_loop_and_swaps_recompiled_gains(shared_rig, tmp_path)
         assert hello["ok"] and hello["engine"] == "c" and hello["tunable"] == ["kp", "ki", "kd"]
         _wait_levitating(client, at=0.010)
         time.sleep(0.3)  # 300 samples of the old gains: the noise below
+        # exported and compiled in the run's build worker process, off the loop's core (the
+        # run used to end here: the compiler on the loop's core delayed the loop by ms every
+        # sample and the ball was lost; maglab.rig.worker)
         gains = client.call({"op": "set_gains", "gains": {"kp": -160}}, timeout=60)
-        if gains.get("error") == "the run has ended":
-            # a known open defect (issue 15 note): in 2 of 4 fresh-clone runs of the whole
-            # real-time set the run ended while the new gains were being exported and compiled;
-            # recorded with the run's own account, never passed as a success
+        if not gains.get("ok"):
             client.close()
             code, out, err = _finish(proc)
-            pytest.xfail(f"the run ended during the C recompile (exit {code}): "
-                         f"{(out + err)[-600:]}")
-        assert gains["ok"], gains
+            side = tmp_path / "run" / "pid_anti_windup-kf.json"
+            trip = json.loads(side.read_text()).get("trip") if side.exists() else None
+            raise AssertionError(f"set_gains: {gains}; the run's trip {trip}, exit {code}: "
+                                 f"{(out + err)[-600:]}")
         time.sleep(0.5)
         assert client.call({"op": "stop"})["ok"]
     finally:
