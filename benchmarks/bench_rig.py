@@ -29,7 +29,7 @@ compute ratio. On a shared virtual machine the hypervisor's steal (whole-core st
 without and then with the live page open: its server (``python -m maglab.ui --attach``, a
 process of its own) and a real headless Chromium (Debian's, driven by Playwright from another
 process) streaming at the page's frame rate; prints the loop's figures for both and what the
-page drew (frames/s, samples received, Plotly's draw time).
+page drew (frames/s, samples received, the chart's draw time).
 
 ``--rebuilds N`` (issue 15, the C engine's online changes): ``maglab rig run --engine c`` (PID
 + KF, a process of its own) against the virtual rig process with ``--hogs`` busy processes at
@@ -249,7 +249,7 @@ def page_comparison(plant, designs: list[str], duration: float) -> None:
         ran = max((r["samples"] + r["misses"]) * 1e-3, 1e-3)  # [s] at 1 ms (a trip ends it)
         print(f"[page open]   {design}+kf {duration:g} s: {_line(r)}; the page drew "
               f"{seen.get('frames', 0) / ran:.1f} frames/s, received "
-              f"{seen.get('samples', 0)} samples, Plotly draw mean "
+              f"{seen.get('samples', 0)} samples, chart draw mean "
               f"{draw.get('totalMs', 0) / max(draw.get('n', 0), 1):.0f} ms, max "
               f"{draw.get('maxMs', 0):.0f} ms", flush=True)
     shutil.rmtree(folder, ignore_errors=True)

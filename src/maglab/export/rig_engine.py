@@ -11,7 +11,7 @@ Starting state: ``NAME_init`` and then the estimate and the previous input set t
 start (``x0``, ``u_init``), as the runtime's :meth:`~maglab.rig.stepper.Stepper.reset`.
 
 Online changes (gains, another design, a redesign): the new design is exported and compiled
-into a library of its own (a new prefix, so an MPC's static OSQP workspace is its own) by
+into a library of its own (a new prefix, so an MPC's static DAQP workspace is its own) by
 :meth:`CStepper.prepare` in a build worker, a child process (:mod:`maglab.rig.worker`: in
 the loop's process a builder thread preempted while it held the interpreter lock kept the loop
 waiting, and the ball was lost); the builder thread only loads the built library, briefly at a
@@ -123,8 +123,9 @@ class CStepper:
     # ------------------------------------------------------------ the module
     def prepare(self, controller) -> _Module:
         """Export and compile ``controller`` with the run's estimator in the build worker
-        (seconds for an MPC: OSQP's code generation), then load it: the slow part of a
-        change, called on a builder thread (module docstring)."""
+        (seconds for an MPC: the first build compiles DAQP's library, later ones reuse its
+        cached objects), then load it: the slow part of a change, called on a builder thread
+        (module docstring)."""
         check_rig_design(controller, self.estimator)
         return self._load(controller, *self._build(controller))
 
