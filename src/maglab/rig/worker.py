@@ -129,14 +129,14 @@ def _serve(preload) -> None:
     """The child: the ``preload`` modules imported, then jobs from stdin until it closes."""
     import importlib
 
-    for name in preload:
-        importlib.import_module(name)
     avoid = os.environ.pop("MAGLAB_WORKER_AVOID_CPU", None)
     others = set(range(os.cpu_count() or 1)) - ({int(avoid)} if avoid else set())
     try:  # every core but the loop's (module docstring); a single core: that one
         os.sched_setaffinity(0, others)
     except (AttributeError, OSError, ValueError):
         pass
+    for name in preload:
+        importlib.import_module(name)
     fd_in, fd_out = sys.stdin.fileno(), sys.stdout.fileno()
     sys.stdout = sys.stderr  # a job's prints must not corrupt the replies
     while True:
