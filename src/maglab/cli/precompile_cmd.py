@@ -5,9 +5,10 @@ rig's step) is compiled by numba on first use per plant family and kept in the o
 (``maglab._numba_cache``). A fresh install or an edit of a compiled module pays minutes of
 compile time spread over the first commands; this command pays it once, on every core: each
 task is a short, real maglab command (a ``simulate``, a ``batch``, a ``rig run`` against the
-in-process virtual rig) whose compiled kernels then load from the cache, run by a pool of
-``--jobs`` processes, the longest tasks first. ``make test`` runs it before the suite, so
-the two test workers and every command the tests start share one compilation.
+in-process virtual rig, the Python loop with the UKF) whose compiled kernels then load from
+the cache, run by a pool of ``--jobs`` processes, the longest tasks first. ``make test``
+runs it before the suite, so the two test workers and every command the tests start share
+one compilation.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ KERNEL_PRESETS = ("inteco-rig", "agh", "manna", "magnetoshield")
 
 def precompile_tasks() -> list[tuple[str, list[str]]]:
     """``(name, argv)`` of every task, longest first (measured cold: the nonlinear laws with
-    the EKF, NMPC, then the loops)."""
+    the EKF, NMPC, then the loops, the Python loop with the UKF, the rig's step)."""
     tasks: list[tuple[str, list[str]]] = []
     short = ["--duration", "0.02s", "--json"]
     for p in KERNEL_PRESETS:  # the flat laws, the model inversion and the EKF step
@@ -42,6 +43,9 @@ def precompile_tasks() -> list[tuple[str, list[str]]]:
                                         *short]))
         tasks.append((f"batch/{p}", ["batch", "--plant", p, "--runs", "2", "--no-progress",
                                      *short]))
+    for p in KERNEL_PRESETS:  # the Python loop's compiled RK4 and the UKF's sigma points
+        tasks.append((f"python-ukf/{p}", ["simulate", "--plant", p, "--engine", "python",
+                                          "--estimator", "ukf", *short]))
     tasks.append(("rig/inteco-rig", ["rig", "run", "--rig", "virtual:inteco-rig",
                                      "--duration", "0.05s", "--json", "--out", "{tmp}"]))
     return tasks
