@@ -28,8 +28,11 @@ SRC = str(Path(maglab.__file__).resolve().parents[1])
 
 def _spawn(args, cwd: Path) -> subprocess.Popen:
     env = {**os.environ, "PYTHONPATH": SRC + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    # SIGINT at its default in the child, whatever the launcher left: a shell runs a
+    # background job (`make test &`) with SIGINT ignored, and Python then keeps it ignored
     return subprocess.Popen([sys.executable, "-m", "maglab", *args], cwd=cwd, env=env,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
 
 
 def _temporaries(folder: Path) -> list[Path]:
