@@ -175,33 +175,39 @@ def helper_thread_priority(priority: int = 10) -> bool:
 
 
 @contextlib.contextmanager
-def ordinary_priority():
-    """Run the block with the calling thread at the ordinary policy (SCHED_OTHER), then put
-    its policy back: a long job of a helper thread (a C compiler it starts inherits the
-    thread's policy) must not run real-time beside the loop."""
+def _policy(policy: int, priority: int):
+    """Run the block with the calling thread at scheduling ``policy`` (flags included) and
+    ``priority``, then put its policy back; refused (no permission) or already there: the block
+    runs as it is. The one mechanism of :func:`ordinary_priority` and :func:`loading_priority`."""
     try:
         before = (os.sched_getscheduler(0), os.sched_getparam(0))
     except (AttributeError, OSError):
         yield
         return
-    lowered = False
-    if before[0] != os.SCHED_OTHER:
+    changed = False
+    if (before[0], before[1].sched_priority) != (policy, priority):
         try:
-            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
-            lowered = True
+            os.sched_setscheduler(0, policy, os.sched_param(priority))
+            changed = True
         except OSError:
             pass
     try:
         yield
     finally:
-        if lowered:
+        if changed:
             try:
                 os.sched_setscheduler(0, before[0], before[1])
             except OSError:
                 pass
 
 
-@contextlib.contextmanager
+def ordinary_priority():
+    """Run the block with the calling thread at the ordinary policy (SCHED_OTHER), then put
+    its policy back: a long job of a helper thread (a C compiler it starts inherits the
+    thread's policy) must not run real-time beside the loop."""
+    return _policy(os.SCHED_OTHER, 0)
+
+
 def loading_priority(priority: int = LOADING_PRIORITY):
     """Run a short, bounded block of a builder thread (loading a library the build worker made:
     a few ms of interpreter work) at SCHED_FIFO ``priority`` (below the helper threads and the
@@ -212,23 +218,4 @@ def loading_priority(priority: int = LOADING_PRIORITY):
     real-time threads of a core share its real-time budget (``sched_rt_runtime_us``), and a
     long one would get the loop throttled with it. Refused (no permission): the block runs
     as it is."""
-    try:
-        before = (os.sched_getscheduler(0), os.sched_getparam(0))
-    except (AttributeError, OSError):
-        yield
-        return
-    raised = False
-    try:
-        flags = os.SCHED_FIFO | getattr(os, "SCHED_RESET_ON_FORK", 0)
-        os.sched_setscheduler(0, flags, os.sched_param(priority))
-        raised = True
-    except OSError:
-        pass
-    try:
-        yield
-    finally:
-        if raised:
-            try:
-                os.sched_setscheduler(0, before[0], before[1])
-            except OSError:
-                pass
+    return _policy(os.SCHED_FIFO | getattr(os, "SCHED_RESET_ON_FORK", 0), priority)
