@@ -87,7 +87,22 @@ def _root(version: Annotated[bool, typer.Option(
     """maglab: model, analyse and control magnetic levitation rigs."""
 
 
+def _summaries_on_one_line(group: typer.Typer) -> None:
+    """Each command's summary in the listing of ``maglab --help`` (and of a group's): the first
+    paragraph of its help, its line breaks joined (typer's rich listing keeps the docstring's
+    line breaks, which cut the summaries mid-sentence)."""
+    import inspect
+
+    for info in group.registered_commands:
+        text = info.help or inspect.getdoc(info.callback) or ""
+        if info.short_help is None and text:
+            info.short_help = " ".join(text.split("\n\n")[0].split())
+    for sub in group.registered_groups:
+        _summaries_on_one_line(sub.typer_instance)
+
+
 _register_commands()
+_summaries_on_one_line(app)
 
 
 def _one_line(message: str) -> str:
