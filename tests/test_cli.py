@@ -117,3 +117,28 @@ def test_command_listing_has_whole_summaries():
     for info in app.registered_commands:
         first = " ".join(info.callback.__doc__.split("\n\n")[0].split())
         assert rows[info.name or info.callback.__name__] == first
+
+
+def _commands(group, path=()):
+    """(path, click command) of every command below ``group``."""
+    for name, cmd in group.commands.items():
+        if hasattr(cmd, "commands"):
+            yield from _commands(cmd, path + (name,))
+        else:
+            yield path + (name,), cmd
+
+
+def test_every_seed_option_refuses_a_negative_seed(capsys):
+    """numpy's generators take no negative seed: every ``--seed`` says so in one line, naming
+    the option, before anything runs (not numpy's ``expected non-negative integer``)."""
+    import typer
+
+    from maglab.cli.main import app
+
+    seeded = [(path, p) for path, cmd in _commands(typer.main.get_command(app))
+              for p in cmd.params if p.name == "seed"]
+    assert len(seeded) >= 9
+    for path, param in seeded:
+        assert param.min == 0, path
+    code, _, err = run(capsys, "simulate", "--plant", "inteco-rig", "--seed", "-5")
+    assert code == 2 and "'--seed'" in err and len(err.strip().splitlines()) == 1

@@ -46,7 +46,7 @@ def register(app: typer.Typer, console) -> None:
         x0_spread: Annotated[str | None, typer.Option(
             "--x0-spread", help="Initial position offsets, uniform +-, e.g. 0.5mm.")] = None,
         noise: Annotated[str | None, typer.Option(help="Sensor noise: on or off.")] = None,
-        seed: Annotated[int, typer.Option(help="Random seed.")] = 1,
+        seed: Annotated[int, typer.Option(min=0, help="Random seed.")] = 1,
         substeps: Annotated[int | None, typer.Option(
             help="RK4 steps per sample (default: the fewest with h |eig| <= 0.075).")] = None,
         limits: Annotated[str | None, typer.Option(

@@ -64,7 +64,7 @@ def register(app: typer.Typer, console) -> None:
         estimators: Annotated[str | None, typer.Option(help="Comma-separated names.")] = None,
         references: Annotated[str | None, typer.Option(help="Comma-separated names.")] = None,
         noise: Annotated[str, typer.Option(help="Sensor noise: on or off.")] = "on",
-        seed: Annotated[int, typer.Option(help="Random seed.")] = 1,
+        seed: Annotated[int, typer.Option(min=0, help="Random seed.")] = 1,
         duration: Annotated[str | None, typer.Option(
             help="Shorten every run, e.g. 5s (default: each reference's own).")] = None,
         start: Annotated[str, typer.Option(

@@ -428,7 +428,7 @@ def register(app: typer.Typer, console: Console) -> None:
         name: Annotated[str | None, typer.Option(help="Preset name (default: file stem).")] =
         None,
         force: Annotated[bool, typer.Option(help="Replace an existing --out file.")] = False,
-        seed: Annotated[int, typer.Option(
+        seed: Annotated[int, typer.Option(min=0,
             help="Without tables: seed of the synthetic measurements.")] = 0,
         plots: Annotated[Path | None, typer.Option(
             help="Without tables: folder for the PNG plots.")] = None,
@@ -481,7 +481,7 @@ def register(app: typer.Typer, console: Console) -> None:
         max_nfev: Annotated[int, typer.Option("--max-nfev", help="Optimizer iterations.")] = 30,
         bootstrap: Annotated[int, typer.Option(
             help="Intervals from this many noisy re-simulations (0: from the Jacobian).")] = 0,
-        seed: Annotated[int, typer.Option(help="Seed of the bootstrap's noise.")] = 0,
+        seed: Annotated[int, typer.Option(min=0, help="Seed of the bootstrap's noise.")] = 0,
         out: Annotated[Path | None, typer.Option(help="Write the fitted preset file.")] = None,
         plot: Annotated[Path | None, typer.Option(help="PNG file.")] = None,
         as_json: JsonOption = False,
@@ -549,7 +549,7 @@ def register(app: typer.Typer, console: Console) -> None:
         estimator: Annotated[str, typer.Option(help="Logs of this estimator (file names).")] =
         "kf",
         settle: Annotated[str, typer.Option(help="Start of the 'settled' deviation.")] = "1s",
-        seed: Annotated[int, typer.Option(help="Seed of the replays' sensor noise.")] = 1,
+        seed: Annotated[int, typer.Option(min=0, help="Seed of the replays' sensor noise.")] = 1,
         markdown: Annotated[bool, typer.Option(help="Print the markdown table.")] = False,
         model: ModelOption = None,
         coils: CoilsOption = None,

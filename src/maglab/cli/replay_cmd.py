@@ -49,7 +49,7 @@ def register(app: typer.Typer, console) -> None:
         plant_file: PlantFileOption = None,
         model: ModelOption = None,
         coils: CoilsOption = None,
-        seed: Annotated[int, typer.Option(help="Random seed of the sensor noise.")] = 1,
+        seed: Annotated[int, typer.Option(min=0, help="Random seed of the sensor noise.")] = 1,
         as_json: JsonOption = False,
         out: Annotated[str | None, typer.Option(help="Directory for plots.")] = None,
     ) -> None:

@@ -100,7 +100,7 @@ def register(app: typer.Typer, console) -> None:
         fault: Annotated[list[str] | None, typer.Option(
             "--fault", help="sensor-stuck@T, sensor-nan@T, drop=P%, delay=Dms, reorder=P%, "
                             "disconnect@T, force-kick=N@T (repeatable).")] = None,
-        seed: Annotated[int, typer.Option(help="Noise and fault seed.")] = 1,
+        seed: Annotated[int, typer.Option(min=0, help="Noise and fault seed.")] = 1,
         duration: Annotated[str | None, typer.Option(help="Stop after this wall time.")
                             ] = None,
         x0: Annotated[str | None, typer.Option(

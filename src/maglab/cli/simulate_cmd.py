@@ -75,7 +75,7 @@ def register(app: typer.Typer, console) -> None:
             help="setpoint (at rest at the set point) or liftoff (on the platform, as the "
                  "rig's runs start; --x0 is the platform height).")] = None,
         noise: Annotated[str | None, typer.Option(help="Sensor noise: on or off.")] = None,
-        seed: Annotated[int | None, typer.Option(help="Random seed.")] = None,
+        seed: Annotated[int | None, typer.Option(min=0, help="Random seed.")] = None,
         Ts: Annotated[str | None, typer.Option("--Ts", help="Sampling period.")] = None,
         model: ModelOption = None,
         coils: CoilsOption = None,

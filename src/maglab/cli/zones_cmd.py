@@ -49,7 +49,7 @@ def register(app: typer.Typer, console) -> None:
             "--scan-step", help="Step of the scan outwards from the operating point.")] = "1mm",
         resolution: Annotated[str, typer.Option(help="Resolution of the zone's edge.")
                               ] = "0.1mm",
-        seed: Annotated[int, typer.Option(help="Noise seed of every trial.")] = 0,
+        seed: Annotated[int, typer.Option(min=0, help="Noise seed of every trial.")] = 0,
         Ts: Annotated[str | None, typer.Option("--Ts", help="Sampling period.")] = None,
         as_json: JsonOption = False,
         model: ModelOption = None,
