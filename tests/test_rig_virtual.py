@@ -80,3 +80,19 @@ def test_stuck_and_nan_faults_act_on_the_position():
     b = rig.sample(0.02)[0][0]
     assert a == b
     assert math.isnan(rig.sample(0.031)[0][0])
+
+
+def test_a_udp_address_that_cannot_be_used_is_named(capsys):
+    """An unresolvable host (``rig run --rig``) or an address not of this machine
+    (``rig virtual --listen``): one line naming the URL, exit 2, not the resolver's bare
+    ``Name or service not known``."""
+    from maglab.cli import main
+
+    assert main(["rig", "run", "--rig", "udp://no-such-host.invalid:5005",
+                 "--duration", "1s"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("maglab: error: udp://no-such-host.invalid:5005: cannot reach it")
+    assert len(err.splitlines()) == 1
+    assert main(["rig", "virtual", "inteco-rig", "--listen", "udp://192.0.2.1:5005"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("maglab: error: udp://192.0.2.1:5005: cannot listen on it")

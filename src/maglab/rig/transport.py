@@ -59,6 +59,21 @@ def _family(host: str):
     return socket.AF_INET6 if ":" in host else socket.AF_INET
 
 
+def _udp_socket(host: str, port: int, how: str) -> socket.socket:
+    """A UDP socket ``connect``-ed (the host's end) or ``bind``-ed (the rig's) to
+    ``host:port``; an address that cannot be resolved or used is refused in one line that
+    names it (not the resolver's bare ``Name or service not known``)."""
+    sock = socket.socket(_family(host), socket.SOCK_DGRAM)
+    try:
+        getattr(sock, how)((host, port))
+    except OSError as exc:
+        sock.close()
+        verb = "reach" if how == "connect" else "listen on"
+        raise ParameterError(f"udp://{host}:{port}: cannot {verb} it "
+                             f"({exc.strerror or exc})") from None
+    return sock
+
+
 class UdpClient:
     """The host's end of a UDP link to ``host:port``. ``recv`` busy-polls the socket for up
     to ``spin`` [s] before it sleeps in ``select``: the loop's core is its own, and a sleeping
@@ -66,8 +81,7 @@ class UdpClient:
 
     def __init__(self, host: str, port: int, *, spin: float = 4e-4) -> None:
         self.spin = spin
-        self.sock = socket.socket(_family(host), socket.SOCK_DGRAM)
-        self.sock.connect((host, port))
+        self.sock = _udp_socket(host, port, "connect")
         self.sock.setblocking(False)
         self._buf = bytearray(_MAX_DATAGRAM)
         self._view = memoryview(self._buf)
@@ -111,8 +125,7 @@ class UdpServer:
     answers the peer of the last frame received."""
 
     def __init__(self, host: str, port: int) -> None:
-        self.sock = socket.socket(_family(host), socket.SOCK_DGRAM)
-        self.sock.bind((host, port))
+        self.sock = _udp_socket(host, port, "bind")
         self.sock.setblocking(False)
         self.peer = None
 
