@@ -83,15 +83,15 @@ def test_stuck_and_nan_faults_act_on_the_position():
 
 
 def test_a_udp_address_that_cannot_be_used_is_named(capsys):
-    """An unresolvable host (``rig run --rig``) or an address not of this machine
-    (``rig virtual --listen``): one line naming the URL, exit 2, not the resolver's bare
-    ``Name or service not known``."""
+    """An address the host cannot send to (``rig run --rig``: the broadcast address, refused
+    by the kernel without a name lookup) or not of this machine (``rig virtual --listen``):
+    one line naming the URL, exit 2, not the socket's bare error."""
     from maglab.cli import main
 
-    assert main(["rig", "run", "--rig", "udp://no-such-host.invalid:5005",
+    assert main(["rig", "run", "--rig", "udp://255.255.255.255:5005",
                  "--duration", "1s"]) == 2
     err = capsys.readouterr().err.strip()
-    assert err.startswith("maglab: error: udp://no-such-host.invalid:5005: cannot reach it")
+    assert err.startswith("maglab: error: udp://255.255.255.255:5005: cannot reach it")
     assert len(err.splitlines()) == 1
     assert main(["rig", "virtual", "inteco-rig", "--listen", "udp://192.0.2.1:5005"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
