@@ -162,3 +162,20 @@ def test_the_page_passes_the_plant_options_to_its_runs(tmp_path, capsys):
     assert main(["ui", "--plant", "agh", "--coils", "double", "--port", "0"]) == 2
     _, err = capsys.readouterr()
     assert "--model/--coils" in err and err.count("\n") == 1
+
+
+@pytest.mark.parametrize("preset", ["magnetoshield", "manna"])
+def test_rig_run_takes_the_family_reference_by_default(capsys, tmp_path, preset):
+    """`rig run` with no --reference runs the plant family's standard test, as `simulate`
+    (it ran the Inteco `stairs` at 10 mm, outside the MagnetoShield's travel, and had the
+    ideal-sensor Manna ball tripped `sensor-stuck` in the hand before release)."""
+    from maglab.experiments.designs import default_reference
+    from maglab.plants import get_plant
+
+    code = main(["rig", "run", "--rig", f"virtual:{preset}", "--plant", preset,
+                 "--duration", "0.4s", "--out", str(tmp_path / "run"), "--json"])
+    out, err = capsys.readouterr()
+    data = json.loads(out)
+    sidecar = json.loads((tmp_path / "run" / "lqi-kf.json").read_text())
+    assert sidecar["design"]["reference"] == default_reference(get_plant(preset))
+    assert code == 0 and data["status"] == "ok", (data["trip"], err)

@@ -49,10 +49,44 @@ def test_sensor_faults(sup, y, reason):
     assert sup.check_measurement(np.array(y), 1, 0) == reason
 
 
-def test_stuck_envelope_current_heating(sup):
+def _stuck_run(sup, commands):
+    """The reasons of a run whose position reading moved once, then stands still,
+    commanding ``commands``."""
     y = np.array([0.010, 0.9])
-    reasons = [sup.check_measurement(y, 1, 0) for _ in range(60)]
+    sup.check_measurement(np.array([0.0101, 0.9]), 1, 0)
+    reasons = []
+    for u in commands:
+        reasons.append(sup.check_measurement(y, 1, 0))
+        sup.check_command([u])
+    return reasons
+
+
+def test_stuck_reading_trips_when_the_command_moves(sup):
+    # the loop acts (the command drifts by 1e-3 of its range a sample), the reading does not
+    reasons = _stuck_run(sup, 0.4 + 1e-3 * np.arange(60))
     assert reasons[49] is None and reasons[50] == "sensor-stuck"  # 50 repeats of the first
+    assert "while command 0 moved" in sup.detail
+
+
+def test_settled_loop_with_an_ideal_sensor_is_not_stuck():
+    # an ideal (or quiet, below its step) sensor at rest and a command at rest: 5 s, no trip;
+    # a command three steps away (more than two of its resolution): the next sample trips
+    s = Supervisor(limits_for(get_plant("inteco-rig"), INFO), INFO, 1e-3)
+    assert set(_stuck_run(s, [0.4] * 5000 + [0.4 + 3 / 4096])) == {None}
+    assert s.check_measurement(np.array([0.010, 0.9]), 1, 0) == "sensor-stuck"
+
+
+def test_a_reading_that_never_moved_since_the_start_is_not_judged():
+    # the ball in the hand (or on its support) before release, read by an ideal sensor: the
+    # same value while the command rises, not a fault; once it has moved, it is judged
+    s = Supervisor(limits_for(get_plant("inteco-rig"), INFO), INFO, 1e-3)
+    y = np.array([0.010, 0.9])
+    for k in range(200):
+        assert s.check_measurement(y, 1, 0) is None
+        s.check_command([0.4 + 1e-3 * k])
+
+
+def test_stuck_envelope_current_heating(sup):
     s2 = Supervisor(sup.lim, INFO, 1e-3)
     out = [s2.check_measurement(np.array([0.0199 + 1e-6 * (k % 2), 0.9]), 1, 0)
            for k in range(6)]

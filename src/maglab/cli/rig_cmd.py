@@ -175,8 +175,9 @@ def register(app: typer.Typer, console) -> None:
                                              "serial:///dev/X?baud=N or virtual:PRESET.")],
         controller: Annotated[str, typer.Option(help="Controller name or .toml.")] = "lqi",
         estimator: Annotated[str, typer.Option(help="Estimator name.")] = "kf",
-        reference: Annotated[str, typer.Option(help="Reference name, file:PATH or 10mm.")
-                             ] = "stairs",
+        reference: Annotated[str | None, typer.Option(
+            help="Reference name, file:PATH or 10mm (default: the plant family's standard "
+                 "test, as simulate).")] = None,
         duration: Annotated[str | None, typer.Option(help="Run length, e.g. 10s.")] = None,
         liftoff: Annotated[bool, typer.Option("--liftoff", help="Start from the platform.")
                            ] = False,
@@ -328,7 +329,8 @@ def register(app: typer.Typer, console) -> None:
         preset: Annotated[str, typer.Argument(help="Plant preset.")] = "inteco-rig",
         controller: Annotated[str, typer.Option(help="Controller.")] = "lqi",
         estimator: Annotated[str, typer.Option(help="Estimator.")] = "kf",
-        reference: Annotated[str, typer.Option(help="Reference.")] = "stairs",
+        reference: Annotated[str | None, typer.Option(
+            help="Reference (default: the plant family's standard test).")] = None,
         duration: Annotated[str, typer.Option(help="Run length.")] = "8s",
         out: Annotated[str | None, typer.Option(help="Run directory.")] = None,
         engine: EngineOption = "runtime",
@@ -353,6 +355,9 @@ def register(app: typer.Typer, console) -> None:
         outdir = out or tempfile.mkdtemp(prefix="maglab-rig-demo-")
         say = (lambda text: print(text, file=sys.stderr, flush=True)) if as_json else \
             console.print
+        from maglab.experiments.designs import default_reference
+
+        reference = default_reference(model) if reference is None else reference
         say(f"starting the virtual rig ({model.name}) ...")
         with VirtualRigProcess(preset, args=rig_args) as vr:
             say(f"virtual rig on {vr.url}; running {controller} + {estimator} on {reference} "

@@ -33,9 +33,9 @@ def register(app: typer.Typer, console) -> None:
             help="Default controller of a run (a name or a saved design .toml).")] = "lqi",
         estimator: Annotated[str, typer.Option(
             help="Default estimator (a name or a saved .toml).")] = "kf",
-        reference: Annotated[str, typer.Option(
-            help="Default reference (stairs, updown, ..., or a constant such as 10mm).")
-        ] = "stairs",
+        reference: Annotated[str | None, typer.Option(
+            help="Default reference (stairs, updown, ..., or a constant such as 10mm; "
+                 "default: the plant family's standard test).")] = None,
         duration: Annotated[str, typer.Option(help="Default length of a run, e.g. 60s.")
                             ] = "60s",
         out: Annotated[str, typer.Option(help="Folder of the recorded runs.")] = "out/ui",
@@ -57,16 +57,22 @@ def register(app: typer.Typer, console) -> None:
                plant_file=plant_file, model=model, coils=coils, as_json=as_json)
 
 
-def run_ui(*, plant: str, controller: str, estimator: str, reference: str, duration: str,
-           out: str, host: str, port: int, start: bool, plant_file: str | None = None,
-           model: str | None = None, coils: str | None = None, as_json: bool = False) -> None:
+def run_ui(*, plant: str, controller: str, estimator: str, reference: str | None,
+           duration: str, out: str, host: str, port: int, start: bool,
+           plant_file: str | None = None, model: str | None = None,
+           coils: str | None = None, as_json: bool = False) -> None:
     import json
 
     from maglab.errors import ParameterError
     from maglab.ui import RunManager, serve
 
     # an unknown preset or option is one line and exit 2, before the server starts
-    load_plant(None if plant_file else plant, plant_file=plant_file, model=model, coils=coils)
+    model_plant = load_plant(None if plant_file else plant, plant_file=plant_file, model=model,
+                             coils=coils)
+    if reference is None:
+        from maglab.experiments.designs import default_reference
+
+        reference = default_reference(model_plant)
     seconds = period(duration, name="duration")
     if not 0 <= port < 65536:
         raise ParameterError(f"--port must be 0..65535, got {port}")

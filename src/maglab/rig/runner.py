@@ -50,7 +50,8 @@ def log_stem(controller: str, estimator: str) -> str:
     return f"{inv_c.get(c, c.replace('-', '_'))}-{est}"
 
 
-def run_on_rig(rig_url: str, *, plant, controller: str, estimator: str, reference: str,
+def run_on_rig(rig_url: str, *, plant, controller: str, estimator: str,
+               reference: str | None = None,
                duration: float | None = None, liftoff: bool = False, out=None,
                control: str | None = None, position: float | None = None,
                open_timeout: float = 5.0, realtime: bool = True, on_ready=None,
@@ -63,7 +64,11 @@ def run_on_rig(rig_url: str, *, plant, controller: str, estimator: str, referenc
     further :class:`~maglab.rig.safety.SafetyLimits` overrides (e.g. ``max_misses``);
     ``engine``: the step provider (:data:`~maglab.rig.stepper.RUNTIME_ENGINE` by default;
     ``maglab.export.rig_engine.rig_engine("c")`` runs the exported C); ``plant_options``:
-    the Inteco ``model``/``coils`` options of a ``virtual:PRESET`` rig's plant."""
+    the Inteco ``model``/``coils`` options of a ``virtual:PRESET`` rig's plant;
+    ``reference``: a name, ``file:PATH`` or a constant such as ``10mm``; ``None``, the
+    plant family's standard test (:func:`maglab.experiments.designs.default_reference`, as
+    ``maglab simulate``)."""
+    from maglab.experiments.designs import default_reference
     from maglab.sim import reference_by_name
 
     engine = RUNTIME_ENGINE if engine is None else engine
@@ -71,6 +76,7 @@ def run_on_rig(rig_url: str, *, plant, controller: str, estimator: str, referenc
         raise ParameterError(f"run_on_rig: engine must be a step engine (maglab.rig.stepper."
                              f"RUNTIME_ENGINE, maglab.export.rig_engine.rig_engine('c')), got "
                              f"{engine!r}")
+    reference = default_reference(plant) if reference is None else reference
     ref = reference_by_name(reference)
     duration = float(getattr(ref, "duration", 10.0) if duration is None else duration)
     ctrl, est = build_designs(plant, controller=controller, estimator=estimator,

@@ -9,7 +9,13 @@ Rules (each trip names its reason; the loop then commands the safe value at once
   from the equilibrium and the current stays near its maximum);
 * ``command-limit``: a non-finite command, or one outside the rig's command range;
 * ``sensor-non-finite``, ``sensor-out-of-range`` (outside the signal table's range),
-  ``sensor-stuck`` (the position reading bit-identical for ``stuck_samples``);
+  ``sensor-stuck`` (the position reading bit-identical for ``stuck_samples`` while the
+  command moved by more than ``stuck_command`` of its range: the loop acts and the reading
+  does not answer; a settled loop whose sensor is quiet below its converter's step reads
+  the same value with the command at rest, and is not a fault). Judged once the reading
+  has moved since the start: before that the ball rests on its support or in the hand,
+  which an ideal sensor (as only a model has: ``virtual:manna``) reads as one value while
+  the command rises;
 * ``sequence-gap``: rig frames lost (the rig's sequence numbers jump by more than the late
   answers seen meanwhile): a score that gains 1 per lost frame and loses 1 % per sample,
   above ``gap_score``;
@@ -47,6 +53,7 @@ class SafetyLimits:
     current_index: int | None = 1
     persist: int = 5
     stuck_samples: int = 50
+    stuck_command: float = 1e-4
     gap_score: float = 5.0
     host_watchdog: int = 20
     max_misses: int = 10
@@ -58,6 +65,9 @@ class SafetyLimits:
         for name in ("persist", "stuck_samples", "host_watchdog", "max_misses"):
             if getattr(self, name) < 1:
                 raise ParameterError(f"safety: {name} must be >= 1")
+        if not self.stuck_command >= 0:
+            raise ParameterError(f"safety: stuck_command must be >= 0 (a share of the "
+                                 f"command's range), got {self.stuck_command}")
 
     def as_dict(self) -> dict:
         from dataclasses import asdict
@@ -110,6 +120,14 @@ class Supervisor:
         self.outside = 0
         self.same = 0
         self.last_z = math.nan
+        self.stuck_watch = False  # the position reading has moved since the first
+        spans = [hi - lo for lo, hi in zip(self.u_lo, self.u_hi, strict=True)]
+        # the command's move that counts while the reading stands still: stuck_command of
+        # its range, at least two of its steps (the rig's resolution)
+        self.u_move = [max(limits.stuck_command * (w if math.isfinite(w) else 1.0),
+                           2 * c.resolution) for w, c in zip(spans, info.commands, strict=True)]
+        self.u_min = [math.inf] * len(spans)  # the command's range since the reading stood
+        self.u_max = [-math.inf] * len(spans)
         self.lost = 0
         self.misses = 0
         self.detail = ""
@@ -134,11 +152,20 @@ class Supervisor:
         z = y[lim.position_index]
         if z == self.last_z:
             self.same += 1
-            if self.same >= lim.stuck_samples:
-                self.detail = f"position reading {z:.6g} m unchanged for {self.same} samples"
-                return "sensor-stuck"
+            if self.same >= lim.stuck_samples and self.stuck_watch:
+                moved = [j for j in range(len(self.u_move))
+                         if self.u_max[j] - self.u_min[j] > self.u_move[j]]
+                if moved:
+                    j = moved[0]
+                    self.detail = (f"position reading {z:.6g} m unchanged for {self.same} "
+                                   f"samples while command {j} moved over "
+                                   f"[{self.u_min[j]:.6g}, {self.u_max[j]:.6g}]")
+                    return "sensor-stuck"
         else:
+            self.stuck_watch = self.stuck_watch or self.last_z == self.last_z  # not the first
             self.same = 0
+            for j in range(len(self.u_min)):
+                self.u_min[j], self.u_max[j] = math.inf, -math.inf
         self.last_z = z
         if z < lim.z_min or z > lim.z_max:
             self.outside += 1
@@ -181,6 +208,10 @@ class Supervisor:
             if not math.isfinite(v) or v < self.u_lo[j] - 1e-9 or v > self.u_hi[j] + 1e-9:
                 self.detail = f"command {j} = {v} outside [{self.u_lo[j]}, {self.u_hi[j]}]"
                 return "command-limit"
+            if v < self.u_min[j]:  # the command's range while the reading stands still
+                self.u_min[j] = v
+            if v > self.u_max[j]:
+                self.u_max[j] = v
         return None
 
     def check_timing(self, missed: bool) -> str | None:

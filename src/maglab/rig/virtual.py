@@ -154,6 +154,10 @@ class VirtualRig:
                                          ) if hasattr(plant, "current_index") else 0.0
         self.x0 = x.copy()
         self.work = np.empty((5, x.size))
+        # the integrator compiled (or loaded from numba's cache) now, before any run: compiled
+        # at the first sample it stalled the rig, and the in-process rig's loop, for a second
+        rk4_inplace(self.kind, self.theta, x.copy(), self.safe.copy(), 0.0, self.h_max, 1,
+                    self.ip, self.iv, self.lo, self.hi, self.work)
         self._reset_state()
 
     # ------------------------------------------------------------------ state
