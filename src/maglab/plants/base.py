@@ -124,9 +124,17 @@ def as_state_input(plant, x, u) -> tuple[np.ndarray, np.ndarray]:
     :class:`ParameterError` naming the plant and the expected sizes when the trailing
     dimensions are wrong or the entries are not real numbers.
     """
+    n, m = len(plant.states), len(plant.inputs)
+    if (type(x) is np.ndarray and type(u) is np.ndarray and x.shape == (n,)
+            and u.shape == (m,) and x.dtype == np.float64 and u.dtype == np.float64):
+        # one state and one input, as the simulator's Python loop passes them every sample:
+        # nothing to check or broadcast; read-only views, as broadcast_to gives (3 us
+        # instead of 25 us a call)
+        x, u = x.view(), u.view()
+        x.flags.writeable = u.flags.writeable = False
+        return x, u
     x = real_array(x, who=f"{plant.name}:", name="state", finite=False, copy=False)
     u = real_array(u, who=f"{plant.name}:", name="input", finite=False, copy=False)
-    n, m = len(plant.states), len(plant.inputs)
     if x.ndim == 0 or x.shape[-1] != n:
         raise ParameterError(
             f"{plant.name}: state must have trailing size {n} "

@@ -213,6 +213,19 @@ Model = Literal["reduced", "full"]
 Coils = Literal["single", "double"]
 
 
+_I2 = Signal("I2", "A", "lower coil current")
+#: the signals by ``coils`` (made once: the plant's properties are read every sample)
+_STATES = {"single": (Signal("z", "m", "ball distance below the upper coil"),
+                      Signal("v", "m/s", "ball velocity, positive downwards"),
+                      Signal("I1", "A", "upper coil current"))}
+_STATES["double"] = _STATES["single"] + (_I2,)
+_INPUTS = {"single": (Signal("U1", "1", "upper coil PWM duty cycle"),)}
+_INPUTS["double"] = _INPUTS["single"] + (Signal("U2", "1", "lower coil PWM duty cycle"),)
+_OUTPUTS = {"single": (Signal("z", "m", "ball position from the infrared sensor"),
+                       Signal("I1", "A", "upper coil current"))}
+_OUTPUTS["double"] = _OUTPUTS["single"] + (_I2,)
+
+
 @dataclass(frozen=True)
 class IntecoPlant:
     """Inteco MLS2EM rig; see the module docstring for the equations and options.
@@ -254,25 +267,15 @@ class IntecoPlant:
 
     @property
     def states(self) -> tuple[Signal, ...]:
-        base = (
-            Signal("z", "m", "ball distance below the upper coil"),
-            Signal("v", "m/s", "ball velocity, positive downwards"),
-            Signal("I1", "A", "upper coil current"),
-        )
-        return base + ((Signal("I2", "A", "lower coil current"),) if self.double else ())
+        return _STATES[self.coils]
 
     @property
     def inputs(self) -> tuple[Signal, ...]:
-        base = (Signal("U1", "1", "upper coil PWM duty cycle"),)
-        return base + ((Signal("U2", "1", "lower coil PWM duty cycle"),) if self.double else ())
+        return _INPUTS[self.coils]
 
     @property
     def outputs(self) -> tuple[Signal, ...]:
-        base = (
-            Signal("z", "m", "ball position from the infrared sensor"),
-            Signal("I1", "A", "upper coil current"),
-        )
-        return base + ((Signal("I2", "A", "lower coil current"),) if self.double else ())
+        return _OUTPUTS[self.coils]
 
     @property
     def input_bounds(self) -> tuple[np.ndarray, np.ndarray]:
