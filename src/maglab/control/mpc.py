@@ -80,10 +80,12 @@ from maglab.control.mpc_qp import (
     build_sparse_qp,
     prediction_matrices,
 )
+from maglab.control.mpc_step import mpc_finish, mpc_prepare
 from maglab.control.qp_solvers import (
     DEFAULT_SOLVER,
     DEFAULT_SOLVER_SETTINGS,
     QP_SOLVERS,
+    DaqpBackend,
     make_backend,
 )
 from maglab.errors import DesignError, ParameterError
@@ -289,6 +291,7 @@ class MpcController(ControllerBase):
         self._l0 = np.maximum(qp.l0, -big)
         self._u0 = np.minimum(qp.u0, big)
         self._backend = backend
+        self._fast = _DaqpStep(self, backend) if isinstance(backend, DaqpBackend) else None
         self.solve_times: list[float] = []
         self.last_info: dict = {}
         self.reset()
@@ -410,6 +413,11 @@ class MpcController(ControllerBase):
         x = np.asarray(x_hat, dtype=float)
         if x.shape != (n,):
             raise ParameterError(f"MpcController.step: x_hat must have shape ({n},), got {x.shape}")
+        if self._fast is not None:  # DAQP: the compiled step (maglab.control.mpc_step)
+            u = self._fast.step(x, float(reference))
+            if u is not None:
+                self.solve_times.append(time.perf_counter() - t0)
+                return u
         dx = x - self._x_op
         r = float(reference) - self._y_op
         d = self._d
@@ -460,14 +468,18 @@ class MpcController(ControllerBase):
             xs_us = self._Mr * r0 - self._Md @ d
             u = np.clip(self._u_op + xs_us[n:], self.u_min, self.u_max)  # hold the target
             self._dx_prev = None
+        self._count(info)
+        self.solve_times.append(time.perf_counter() - t0)
+        return u
+
+    def _count(self, info: dict) -> None:
+        """``info`` becomes :attr:`last_info`; the step and a fallback are counted."""
         self.last_info = info
         self._counts["steps"] += 1
         if info["fallback"]:
             self._counts["fallbacks"] += 1
             reasons = self._fallback_reasons
             reasons[info["status"]] = reasons.get(info["status"], 0) + 1
-        self.solve_times.append(time.perf_counter() - t0)
-        return u
 
     def realization(self):
         """Not defined: the constrained MPC is not linear up to the clip (``linear_form()``
@@ -482,6 +494,87 @@ class MpcController(ControllerBase):
             f"MpcController(Ts={self.Ts:g} s, N={self.horizon}, Nc={self.control_horizon}, "
             f"offset_free={self.offset_free!r}, states {list(self.model.state_names)})"
         )
+
+
+class _DaqpStep:
+    """:meth:`MpcController.step` on DAQP through the compiled kernels of
+    :mod:`maglab.control.mpc_step` and preallocated arrays (the same equations as the numpy
+    path of ``step``, which it replaces for DAQP; ``tests/test_mpc_step.py``)."""
+
+    def __init__(self, ctrl: MpcController, backend: DaqpBackend) -> None:
+        qp = ctrl._qp
+        n, m = ctrl.n_states, ctrl.n_inputs
+        lower, upper = backend.bound_rows()
+        c = np.ascontiguousarray
+        self.ctrl, self.backend = ctrl, backend
+        self.bounds = (c(ctrl._Wx[lower]), c(ctrl._Wd[lower]), c(ctrl._wr[lower]),
+                       c(ctrl._l0[lower]), c(ctrl._Wx[upper]), c(ctrl._Wd[upper]),
+                       c(ctrl._wr[upper]), c(ctrl._u0[upper]))
+        nu = backend._nu
+        self.cost = (bool(ctrl._update_q), c(ctrl._Wqx[:nu]), c(ctrl._Wqd[:nu]),
+                     c(ctrl._wqr[:nu]), c(ctrl._q0[:nu]))
+        self.gain = ctrl.disturbance_gain if ctrl.offset_free == "disturbance" else 0.0
+        self.f = np.array(backend._f)  # DAQP keeps pointers to f, bl, bu between the calls
+        self.bl = np.zeros(lower.size)
+        self.bu = np.zeros(upper.size)
+        self.dx = np.zeros(n)
+        self.xs_us = np.zeros(n + m)
+        self.w = np.zeros(nu + backend._nsl)
+        self.u_raw, self.u = np.zeros(m), np.zeros(m)
+        self.du_prev, self.dx_prev = np.zeros(m), np.zeros(n)
+        self.out = np.zeros(3)
+        s_slice = qp.s_slice if qp.ns else slice(0, 0)
+        self.soft = (int(s_slice.start), int(s_slice.stop), c(ctrl._s_scale))
+        self.last = (np.zeros(self.w.size), np.zeros(n + m), np.zeros(n))
+
+    def step(self, x, r: float):
+        """The command (a new array ``(m,)``), or ``None`` for a non-finite ``x`` or ``r``
+        (the numpy path's fallback handles it)."""
+        ctrl = self.ctrl
+        d = ctrl._d
+        prev = ctrl._dx_prev
+        has_prev = prev is not None
+        r = r - ctrl._y_op
+        if not mpc_prepare(x, r, ctrl._x_op, d, self.dx, prev if has_prev else self.dx_prev,
+                           ctrl._du_prev, has_prev, self.gain, ctrl._A, ctrl._B, ctrl._Mr,
+                           ctrl._Md, self.xs_us, *self.bounds, *self.cost, self.f, self.bl,
+                           self.bu):
+            return None
+        backend = self.backend
+        try:
+            flag, info = backend.solve_bounds(self.f, self.bl, self.bu)
+            solved = flag in (1, 2)
+            x_qp, lam = info["x"], info["lam"]
+            status = "solved" if solved else f"daqp exitflag {flag}"
+        except Exception as exc:  # never let the solver stop the loop
+            backend.cold_start()
+            flag, info, solved, x_qp, lam = None, None, False, self.w, self.w
+            status = f"solver error: {exc}"
+        lo, hi, s_scale = self.soft
+        out = self.out
+        mpc_finish(solved, x_qp, lam, backend._H, self.f, backend._As, self.bl, self.bu,
+                   backend._c_lin, backend._c_quad, self.w, ctrl._iu, ctrl._Su, lo, hi,
+                   s_scale, self.xs_us, self.dx, ctrl.K_terminal, ctrl._u_op, ctrl.u_min,
+                   ctrl.u_max, self.u_raw, self.u, self.du_prev, self.dx_prev, out)
+        ctrl._dx_prev, ctrl._du_prev = self.dx_prev, self.du_prev
+        if info is None:
+            result = {"fallback": True, "status": status, "iterations": 0}
+        else:
+            result = {"fallback": out[2] == 0.0, "status": status,
+                      "iterations": int(info["iterations"]),
+                      "solve_time": float(info["solve_time"]), "max_violation": 0.0,
+                      "exitflag": int(flag)}
+            if solved:
+                w, xs_us, dx = self.last
+                w[:], xs_us[:], dx[:] = self.w, self.xs_us, self.dx
+                ctrl._last = self.last
+                result["polished"] = out[0] == 1.0
+                result["max_violation"] = max(0.0, float(out[1]))
+        counts = ctrl._counts
+        counts["max_iterations"] = max(counts["max_iterations"], result["iterations"])
+        result["u_unclipped"] = self.u_raw.copy()
+        ctrl._count(result)
+        return self.u.copy()
 
 
 def _affine_in_measurement(G, target_map, x_scale, u_scale):

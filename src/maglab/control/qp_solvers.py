@@ -145,7 +145,7 @@ class DaqpBackend:
                 "solver 'daqp' solves the condensed QP; use formulation='condensed' or "
                 "solver='osqp' / 'proxsuite'"
             )
-        self._daqp = _import("daqp")
+        _import("daqp")
         self.settings = dict(settings)
         self.warm_start = bool(warm_start)
         nu, nsl = qp.Nc * qp.m, qp.N * qp.ns
@@ -161,7 +161,19 @@ class DaqpBackend:
             raise ParameterError("solver 'daqp': the slack costs must be positive")
         self._sense_cold = np.zeros(nu + nsl, dtype=np.int32)
         self._sense_cold[nu:] = 8  # DAQP: soft constraint
-        self._model = self._daqp.Model()
+        self._setup()
+        self._f = np.array(qp.q0[:nu], dtype=float)
+        self._cold = True
+        self._new_H = False
+
+    def _setup(self) -> None:
+        """DAQP's workspace for the matrices (at construction and after unpickling: a
+        ``daqp.Model`` does not pickle, so a design sent to another process or deep-copied
+        sets its solver up again, from a cold start)."""
+        import daqp
+
+        nu, nsl = self._nu, self._nsl
+        self._model = daqp.Model()
         zeros = np.zeros(nu + nsl)
         flag, _ = self._model.setup(self._H, np.zeros(nu), self._As, zeros + 1.0, zeros - 1.0,
                                     self._sense_cold)
@@ -180,9 +192,16 @@ class DaqpBackend:
             self._model.settings = self.settings
         except (KeyError, ValueError, TypeError) as exc:
             raise ParameterError(f"solver 'daqp' rejected a setting: {exc}") from None
-        self._f = np.array(qp.q0[:nu], dtype=float)
-        self._cold = True
-        self._new_H = False
+
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        del state["_model"]
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._setup()
+        self._cold, self._new_H = True, True  # the Hessian as it is now
 
     def reset(self) -> None:
         self.cold_start()
@@ -196,6 +215,31 @@ class DaqpBackend:
         self._H[...] = H
         self._new_H = True
 
+    def bound_rows(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(lower, upper)``: the rows of the QP's ``l`` and ``u`` (as built) that make DAQP's
+        lower and upper bounds, ``nu + nsl`` each (the moves' bounds, then one side of each
+        soft row): :meth:`solve` takes ``bl = l[lower]``, ``bu = u[upper]``."""
+        nu, nsl = self._nu, self._nsl
+        lower = np.concatenate([np.arange(nu), nu + np.arange(nsl)])
+        upper = np.concatenate([np.arange(nu), nu + nsl + np.arange(nsl)])
+        return lower, upper
+
+    def solve_bounds(self, f, bl, bu):
+        """DAQP on the linear cost ``f`` ``(nu,)`` and its own bounds ``bl``, ``bu``
+        ``(nu + nsl,)`` (contiguous float64, :meth:`bound_rows`; DAQP keeps pointers to them
+        until the next call): ``(exitflag, info)`` of DAQP (``x``, ``lam`` in ``info``);
+        warm-started from the last working set unless the last solve failed."""
+        new = {"H": self._H} if self._new_H else {}
+        self._new_H = False
+        if self._cold or not self.warm_start:
+            self._model.update(f=f, bupper=bu, blower=bl, sense=self._sense_cold, **new)
+        else:
+            self._model.update(f=f, bupper=bu, blower=bl, **new)  # keeps the last working set
+        x, _, flag, info = self._model.solve()
+        self._cold = flag not in (1, 2)  # 1 optimal, 2 optimal with soft constraints violated
+        info["x"] = x
+        return flag, info
+
     def solve(self, q, l, u):
         nu, nsl = self._nu, self._nsl
         f = self._f if q is None else q[:nu]
@@ -204,18 +248,11 @@ class DaqpBackend:
             bl = np.concatenate([l[:nu], l[nu:nu + nsl]])
         else:
             bu, bl = np.ascontiguousarray(u, dtype=float), np.ascontiguousarray(l, dtype=float)
-        new = {"H": self._H} if self._new_H else {}
-        self._new_H = False
-        if self._cold or not self.warm_start:
-            self._model.update(f=f, bupper=bu, blower=bl, sense=self._sense_cold, **new)
-        else:
-            self._model.update(f=f, bupper=bu, blower=bl, **new)  # keeps the last working set
-        x, _, flag, info = self._model.solve()
+        flag, info = self.solve_bounds(np.ascontiguousarray(f, dtype=float), bl, bu)
+        x = info["x"]
         it, st = int(info["iterations"]), float(info["solve_time"])
-        if flag not in (1, 2):  # 1 optimal, 2 optimal with soft constraints violated
-            self._cold = True
+        if flag not in (1, 2):
             return False, f"daqp exitflag {flag}", it, st, None, {"exitflag": int(flag)}
-        self._cold = False
         w = np.empty(nu + nsl)
         code = _solution_kernel(self._H, f, self._As, bl, bu, self._c_lin, self._c_quad, x,
                                 info["lam"], w)

@@ -154,6 +154,17 @@ class CStepper:
         self.x_hat = mod.xe if mod.xe is not None else self._no_estimate
         self._host = mod.host
         self._index = mod.y_index
+        host = mod.host
+        ffi = host._ffi
+        # the hot path (step): one cffi call on pointers made once, the command written into
+        # self.u itself; the measurement read in place when the export takes the rig's
+        # measurements as they come (float64, in order), else gathered into host.y
+        self._call, self._cstate = host._step, host.state
+        self._direct = host.dtype == np.float64 and np.array_equal(
+            mod.y_index, np.arange(len(self.plant.outputs)))
+        self._pu = ffi.cast("double *", ffi.from_buffer(self.u)) if \
+            host.dtype == np.float64 else None
+        self._y_obj = self._py = None
 
     def reset(self) -> None:
         """``NAME_init``, then the estimate at ``x0`` and the previous input ``u_init``."""
@@ -178,8 +189,23 @@ class CStepper:
         """The command ``u`` (m,) for the rig's measurement ``y`` (p,) and reference ``r``."""
         if self._pending is not None:
             self._switch(y, r)
-        self.u[:] = self._host.step_from(y, self._index, r)
+        if y is not self._y_obj:  # a new measurement array (the rig's is the same each sample)
+            self._bind_measurement(y)
+        if self._py is None:
+            self.u[:] = self._host.step_from(y, self._index, r)
+        else:
+            self._call(self._cstate, self._py, r, self._pu)
         return self.u
+
+    def _bind_measurement(self, y) -> None:
+        """The pointer the step reads ``y`` through (kept with ``y``, which the rig's reading
+        updates in place), or ``None``: gathered by ``step_from`` (a reordering export, float32,
+        an array that is not contiguous float64)."""
+        self._y_obj, self._py = y, None
+        if (self._direct and self._pu is not None and isinstance(y, np.ndarray)
+                and y.dtype == np.float64 and y.flags.c_contiguous and y.shape == self._index.shape):
+            ffi = self._host._ffi
+            self._py = ffi.cast("double *", ffi.from_buffer(y))
 
     # --------------------------------------------------------------- changes
     def swap(self, prepared) -> None:

@@ -31,10 +31,15 @@ from maglab.rig.realtime import enter_realtime, leave_realtime, sleep_until
 from maglab.rig.recorder import Recorder, SampleRing, columns_for, finalize
 from maglab.rig.safety import Supervisor, limits_for
 
-__all__ = ["RigRun", "LoopState", "run_loop", "STATUSES", "EXIT_CODES", "LIFTOFF_RAMP"]
+__all__ = ["RigRun", "LoopState", "run_loop", "STATUSES", "EXIT_CODES", "LIFTOFF_RAMP",
+           "TRACE_POINTS"]
 
 STATUSES = ("ok", "tripped", "interrupted", "rig-lost")
 EXIT_CODES = {"ok": 0, "tripped": 1, "rig-lost": 1, "interrupted": 130}
+#: ``run_loop(trace=)``: the instants of a sample it records (monotonic ns; perf_counter_ns
+#: is the same clock on Linux): the deadline, the wake-up, the read's start and end, the
+#: step's start and end, the end of the sample's I/O (the command written), the row committed.
+TRACE_POINTS = ("deadline", "wake", "read", "read_end", "step", "step_end", "end", "recorded")
 #: --liftoff: the reference ramps from the resting position to its start over this time [s].
 LIFTOFF_RAMP = 0.5
 
@@ -197,7 +202,7 @@ def run_loop(rig, plant, stepper, reference, *, duration: float, out_dir=None,
              control: str | None = None, liftoff: bool = False, design: dict | None = None,
              build_controller=None, limits=None, read_timeout: float = 0.6,
              realtime: bool = True, stem: str = "run", on_ready=None,
-             console_line=None, safety: dict | None = None) -> RigRun:
+             console_line=None, safety: dict | None = None, trace=None) -> RigRun:
     """Run ``stepper`` on the opened ``rig`` for ``duration`` [s] following ``reference``.
 
     ``out_dir``: the run directory (recording); ``control``: ``HOST:PORT`` of the control
@@ -205,7 +210,10 @@ def run_loop(rig, plant, stepper, reference, *, duration: float, out_dir=None,
     ``limits``: :class:`~maglab.rig.safety.SafetyLimits` (default :func:`limits_for` with the
     ``safety`` overrides);
     ``on_ready(state)`` is called once the endpoint listens, before the first sample;
-    ``console_line(state, row)`` every 0.2 s from a helper thread (live numbers).
+    ``console_line(state, row)`` every 0.2 s from a helper thread (live numbers);
+    ``trace``: an int64 array ``(rows, len(TRACE_POINTS))`` the loop fills, one row per
+    recorded sample, with the ``time.monotonic_ns()`` of each of :data:`TRACE_POINTS` (the
+    benchmark's per-sample breakdown of the missed samples).
     """
     info = rig.info
     Ts = float(info.period)
@@ -368,8 +376,13 @@ def run_loop(rig, plant, stepper, reference, *, duration: float, out_dir=None,
                                        "detail": change.detail})
                 state.notify()
             r = refs[k] if r_override is None else r_override
+            if trace is not None:
+                tr = trace[ring.count]
+                tr[0], tr[1], tr[2] = deadline, wake, time.monotonic_ns()
             ok = rig.read(max(deadline + int(budget * 1e9) - time.monotonic_ns(), 0) * 1e-9)
             row = ring.row()
+            if trace is not None:
+                tr[3] = time.monotonic_ns()
             c0 = c1 = time.perf_counter_ns()
             reason = None
             if ok:
@@ -394,6 +407,8 @@ def run_loop(rig, plant, stepper, reference, *, duration: float, out_dir=None,
                 rig.write(u_hold)  # hold the last command; keeps the rig's watchdog fed
                 row[yi:yi + p] = math.nan
             end = time.monotonic_ns()
+            if trace is not None:
+                tr[4], tr[5], tr[6] = c0, c1, end
             missed = end > deadline + Ts_ns
             if reason is None:
                 reason = sup.check_timing(missed)
@@ -415,6 +430,8 @@ def run_loop(rig, plant, stepper, reference, *, duration: float, out_dir=None,
             row[ci[6]] = 1.0 if missed else 0.0
             row[ci[7]] = 1.0 if ok else 0.0
             ring.commit()
+            if trace is not None:
+                tr[7] = time.monotonic_ns()
             if reason is not None:
                 status = "rig-lost" if reason == "host-watchdog" else "tripped"
                 trip = {"reason": reason, "t": k * Ts, "k": k, "wall": wall,

@@ -55,7 +55,8 @@ def run_on_rig(rig_url: str, *, plant, controller: str, estimator: str, referenc
                control: str | None = None, position: float | None = None,
                open_timeout: float = 5.0, realtime: bool = True, on_ready=None,
                console_line=None, limits=None, watchdog: int = 20,
-               safety: dict | None = None, engine=None, plant_options: dict | None = None):
+               safety: dict | None = None, engine=None, plant_options: dict | None = None,
+               trace=None):
     """One real-time run (see the module docstring); returns a :class:`~maglab.rig.loop.RigRun`.
 
     ``watchdog``: periods without a measurement before the host gives the rig up, also
@@ -63,7 +64,8 @@ def run_on_rig(rig_url: str, *, plant, controller: str, estimator: str, referenc
     further :class:`~maglab.rig.safety.SafetyLimits` overrides (e.g. ``max_misses``);
     ``engine``: the step provider (:data:`~maglab.rig.stepper.RUNTIME_ENGINE` by default;
     ``maglab.export.rig_engine.rig_engine("c")`` runs the exported C); ``plant_options``:
-    the Inteco ``model``/``coils`` options of a ``virtual:PRESET`` rig's plant."""
+    the Inteco ``model``/``coils`` options of a ``virtual:PRESET`` rig's plant; ``trace``:
+    :func:`~maglab.rig.loop.run_loop`'s per-sample instants."""
     from maglab.sim import reference_by_name
 
     engine = RUNTIME_ENGINE if engine is None else engine
@@ -104,7 +106,7 @@ def run_on_rig(rig_url: str, *, plant, controller: str, estimator: str, referenc
                             build_controller=rebuild, limits=limits, realtime=realtime,
                             safety={"host_watchdog": watchdog, **(safety or {})},
                             stem=log_stem(controller, estimator), on_ready=on_ready,
-                            console_line=console_line)
+                            console_line=console_line, trace=trace)
         finally:
             rig.close()
     finally:

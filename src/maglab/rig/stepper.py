@@ -100,6 +100,49 @@ def _form_step(first, y, r, has_est, Ae, Be, Le, ce, xh, xh_tmp, u_prev, est_idx
         u_prev[i] = u[i]
 
 
+@njit(cache=True, nogil=True, error_model="numpy")
+def _packed_step(first, y, r, ws, iw):
+    """:func:`_form_step` on the arrays packed by :meth:`Stepper._bind`: every float array
+    a view of ``ws``, every index array a view of ``iw`` (``iw[:7]``: ``n, m, p, nw, nc,
+    has_est, src``; ``iw[7:57]``: each array's start and end, in the order of
+    :data:`_PACKED`). Five arguments instead of thirty: the call touches five
+    Python objects, not thirty arrays' headers, which is what the sample pays for when it
+    starts with cold caches (the virtual rig, the kernel's network path and the sleep run
+    between two samples on the loop's core)."""
+    n, m, p, nw, nc = iw[0], iw[1], iw[2], iw[3], iw[4]
+    o = iw[7:7 + 2 * 25]
+    Ae = ws[o[0]:o[1]].reshape((n, n))
+    Be = ws[o[2]:o[3]].reshape((n, m))
+    Le = ws[o[4]:o[5]].reshape((n, p))
+    Fc = ws[o[20]:o[21]].reshape((nc, nw))
+    Cc = ws[o[22]:o[23]].reshape((m, nc))
+    Dc = ws[o[24]:o[25]].reshape((m, nw))
+    Ac = ws[o[32]:o[33]].reshape((nc, nc))
+    Bc = ws[o[34]:o[35]].reshape((nc, nw))
+    Bs = ws[o[36]:o[37]].reshape((nc, m))
+    _form_step(first, y, r, iw[5] != 0, Ae, Be, Le, ws[o[6]:o[7]], ws[o[8]:o[9]],
+               ws[o[10]:o[11]], ws[o[12]:o[13]], iw[o[14]:o[15]], iw[6], iw[o[16]:o[17]],
+               ws[o[18]:o[19]], Fc, Cc, Dc, ws[o[26]:o[27]], ws[o[28]:o[29]], ws[o[30]:o[31]],
+               Ac, Bc, Bs, ws[o[38]:o[39]], ws[o[40]:o[41]], ws[o[42]:o[43]], ws[o[44]:o[45]],
+               ws[o[46]:o[47]], ws[o[48]:o[49]])
+
+
+#: The arrays of :func:`_packed_step`, in the order of ``_form_step``'s arguments, with the
+#: buffer each lives in (``ws``: float64, ``iw``: int64).
+_PACKED = (("Ae", "ws"), ("Be", "ws"), ("Le", "ws"), ("ce", "ws"), ("x_hat", "ws"),
+           ("_xh_tmp", "ws"), ("u_prev", "ws"), ("est_idx", "iw"), ("ctrl_idx", "iw"),
+           ("w0", "ws"), ("Fc", "ws"), ("Cc", "ws"), ("Dc", "ws"), ("u0", "ws"),
+           ("u_min", "ws"), ("u_max", "ws"), ("Ac", "ws"), ("Bc", "ws"), ("Bs", "ws"),
+           ("windup", "ws"), ("xc", "ws"), ("_xc_tmp", "ws"), ("_w", "ws"), ("_v", "ws"),
+           ("u", "ws"))
+#: the Stepper's own arrays among :data:`_PACKED` (state and scratch): after packing they
+#: are views of the buffer; the form's matrices are copied in
+_OWN = frozenset({"x_hat", "_xh_tmp", "u_prev", "xc", "_xc_tmp", "_w", "_v", "u"})
+#: the controller form's arrays among :data:`_PACKED` (copied in)
+_FORM = frozenset({"w0", "Fc", "Cc", "Dc", "u0", "u_min", "u_max", "Ac", "Bc", "Bs",
+                   "windup"})
+
+
 def check_rig_design(controller, estimator) -> None:
     """Refuse what no engine can run on a rig: a controller without ``needs``, or one that
     reads the state without an estimator (a rig measures no state)."""
@@ -200,15 +243,35 @@ class Stepper:
         self._bind()
 
     def _bind(self) -> None:
-        """The compiled step's arguments after ``y, r``, built once (no lookups per sample)."""
+        """Pack the compiled step's arrays into one float64 and one int64 buffer
+        (:func:`_packed_step`), built once per design (no lookups per sample). The stepper's
+        own arrays (``x_hat``, ``u``, ``u_prev``, ``xc`` and the scratch) become views of the
+        float buffer, their values kept."""
         f = self.ctrl_form
         if f is None or not self.compiled:
-            self._args = None
+            self._packed = None
             return
-        self._args = (self.has_est, self.Ae, self.Be, self.Le, self.ce, self.x_hat,
-                      self._xh_tmp, self.u_prev, self.est_idx, self.src, self.ctrl_idx, f.w0,
-                      f.Fc, f.Cc, f.Dc, f.u0, f.u_min, f.u_max, f.Ac, f.Bc, f.Bs, f.windup,
-                      self.xc, self._xc_tmp, self._w, self._v, self.u)
+        arrays = []
+        for name, buf in _PACKED:
+            a = getattr(f, name) if name in _FORM else getattr(self, name)
+            arrays.append((name, buf, np.ravel(np.asarray(a, dtype=np.int64 if buf == "iw"
+                                                          else np.float64))))
+        head = 7 + 2 * len(_PACKED)
+        sizes = {"ws": 0, "iw": head}
+        offsets = []
+        for _, buf, a in arrays:
+            offsets += [sizes[buf], sizes[buf] + a.size]
+            sizes[buf] += a.size
+        ws = np.empty(sizes["ws"])
+        iw = np.empty(sizes["iw"], dtype=np.int64)
+        iw[:7] = (self.n, self.m, self.est_idx.size, self.nw, self.xc.size, int(self.has_est),
+                  self.src)
+        iw[7:head] = offsets
+        for (name, buf, a), lo in zip(arrays, offsets[::2], strict=True):
+            (ws if buf == "ws" else iw)[lo:lo + a.size] = a
+            if name in _OWN:
+                setattr(self, name, ws[lo:lo + a.size])
+        self._packed = (ws, iw)
 
     def reset(self) -> None:
         """Initial state: the estimate at the equilibrium of the design point (or ``x0``), the
@@ -238,8 +301,8 @@ class Stepper:
         """The command ``u`` (m,) for the measurement ``y`` (p,) and reference ``r`` [m]."""
         if self._pending_bump:
             return self._bumpless_step(y, r)
-        if self.compiled:
-            _form_step(self.first, y, r, *self._args)
+        if self._packed is not None:
+            _packed_step(self.first, y, r, *self._packed)
         else:
             self._python_step(y, r)
         self.first = False
