@@ -79,6 +79,19 @@ def stall_probe(seconds: float = 5.0) -> dict:
     return json.loads(out.stdout)
 
 
+def steal_ms(cpu: int) -> float:
+    """Time the hypervisor has taken ``cpu`` away so far (``/proc/stat``'s steal) [ms]; the
+    difference over a run says how much of its stalls no process caused (0 when unknown)."""
+    try:
+        with open("/proc/stat") as fh:
+            for line in fh:
+                if line.startswith(f"cpu{cpu} "):
+                    return float(line.split()[8]) * 1e3 / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        pass
+    return 0.0
+
+
 def _loop_cpu() -> int:
     return sorted(os.sched_getaffinity(0))[-1]
 
@@ -92,13 +105,15 @@ def ours(plant, design: str, duration: float, *, estimator: str = "kf",
          engine: str = "runtime", **run_options) -> dict:
     from maglab.export.rig_engine import rig_engine
 
+    steal0 = steal_ms(_loop_cpu())
     with VirtualRigProcess("inteco-rig") as vr:
         run = run_on_rig(vr.url, plant=plant, controller=design, estimator=estimator,
                          reference="10mm", duration=duration, watchdog=500,
                          safety={"max_misses": 10**9}, engine=rig_engine(engine),
                          **run_options)
     t = run.timing
-    return {"status": run.status, "trip": run.trip and run.trip["reason"],
+    return {"steal_ms": steal_ms(_loop_cpu()) - steal0,
+            "status": run.status, "trip": run.trip and run.trip["reason"],
             "samples": t["samples"], "misses": t["misses"],
             "miss_pct": 100 * t["miss_fraction"], "wake": t["wake_latency_us"],
             "compute": t["compute_us"], "rtt": t["rtt_us"], "rt": run.realtime.get("line")}
@@ -265,6 +280,7 @@ def rebuilds(n_changes: int, hogs: int) -> None:
 
     out = Path(tempfile.mkdtemp(prefix="bench-rebuilds-"))
     cpu = _loop_cpu()
+    steal0 = steal_ms(cpu)
     vr = VirtualRigProcess("inteco-rig")
     hog_procs = [subprocess.Popen([sys.executable, "-c", HOG, str(cpu)]) for _ in range(hogs)]
     cmd = [sys.executable, "-m", "maglab", "rig", "run", "--rig", vr.url, "--engine", "c",
@@ -317,9 +333,13 @@ def rebuilds(n_changes: int, hogs: int) -> None:
               f"{late[sel].max() / 1e3:.1f} ms; missed rows {int(missed[sel].sum())} (most in "
               f"a row {best}); position {d['y_z'][sel].min() * 1e3:.2f}.."
               f"{d['y_z'][sel].max() * 1e3:.2f} mm", flush=True)
+    worst = int(np.argmax(late))
     print(f"run: {side['status']}, trip {side['trip'] and side['trip']['reason']}, "
           f"{side['timing']['misses']} misses in {side['timing']['samples']} samples "
-          f"({hogs} busy processes on cpu {cpu})")
+          f"({hogs} busy processes on cpu {cpu}); longest late wake-up of the run "
+          f"{late[worst] / 1e3:.1f} ms at k {k[worst]}, late wake-ups > 50 ms "
+          f"{int((late > 50e3).sum())}; hypervisor steal on cpu {cpu} during the run "
+          f"{steal_ms(cpu) - steal0:.0f} ms")
 
 
 def _line(r) -> str:
@@ -327,7 +347,8 @@ def _line(r) -> str:
             f"({r['miss_pct']:.3f} %), wake-up us p50/p99/max {_f(r['wake'], 'p50')}/"
             f"{_f(r['wake'], 'p99')}/{_f(r['wake'], 'max')}, compute us p50/p99 "
             f"{_f(r['compute'], 'p50')}/{_f(r['compute'], 'p99')}, rtt us p50/p99 "
-            f"{_f(r['rtt'], 'p50')}/{_f(r['rtt'], 'p99')}; {r['rt']}")
+            f"{_f(r['rtt'], 'p50')}/{_f(r['rtt'], 'p99')}; hypervisor steal on the loop's cpu "
+            f"{r['steal_ms']:.0f} ms; {r['rt']}")
 
 
 def _f(d, key):
@@ -351,7 +372,10 @@ def main() -> None:
                     help="the loop without and with the live page open in headless Chromium")
     args = ap.parse_args()
     plant = get_plant("inteco-rig")
-    print(f"stall probe (bare SCHED_FIFO loop, 5 s): {stall_probe()}")
+    s0 = steal_ms(_loop_cpu())
+    probe = stall_probe()
+    print(f"stall probe (bare SCHED_FIFO loop, 5 s): {probe}; hypervisor steal on cpu "
+          f"{_loop_cpu()} {steal_ms(_loop_cpu()) - s0:.0f} ms")
     if args.rebuilds:
         rebuilds(args.rebuilds, args.hogs)
         return

@@ -14,11 +14,13 @@ Online changes (gains, another design, a redesign): the new design is exported a
 into a library of its own (a new prefix, so an MPC's static DAQP workspace is its own) by
 :meth:`CStepper.prepare` in a build worker, a child process (:mod:`maglab.rig.worker`: in
 the loop's process a builder thread preempted while it held the interpreter lock kept the loop
-waiting, and the ball was lost); the builder thread only loads the built library, briefly at a
-real-time priority below the loop's (:func:`~maglab.rig.realtime.loading_priority`), and the
-loop then swaps the loaded step in. A design that cannot be sent to the worker (an MPC holds
-its solver module) is exported and compiled on the builder thread at the ordinary policy.
-The swap is bumpless as the runtime's: the estimate
+waiting, and the ball was lost); the builder thread waits for it and loads the built library
+at a real-time priority below the loop's (:func:`~maglab.rig.realtime.loading_priority`), and
+the loop then swaps the loaded step in. The worker starts with the engine and builds the
+run's start design (its first job warms it: imports, the compiler, DAQP's objects), so that
+the first change does not wait for it. A design that cannot be pickled to the worker is
+exported and compiled on the builder thread at the ordinary policy (every standard design
+pickles: the MPC's DAQP solver is set up again on unpickling). The swap is bumpless as the runtime's: the estimate
 and the previous input carry over; for a controller with a linear form the new states are
 corrected by :func:`~maglab.rig.stepper.bumpless_states` (written into the new ``xc``) so that
 its first command is the held one; an MPC or a gain-scheduled PID starts from its ``init``,
@@ -95,7 +97,7 @@ class CStepper:
     def __init__(self, plant, controller, estimator, *, x0=None, u_init=None,
                  work_dir=None, worker: BuildWorker | None = None) -> None:
         check_rig_design(controller, estimator)
-        self._worker = worker  # the changes' build worker (started at the first change)
+        self._worker = worker  # the build worker (the start's and the changes' builds)
         self.plant = plant
         self.estimator = estimator
         self._est_form = getattr(estimator, "linear_form", lambda: None)()
@@ -113,8 +115,11 @@ class CStepper:
             raise ParameterError(f"--engine c: the estimator's states "
                                  f"({', '.join(estimator.state_names)}) are not the plant's "
                                  f"({', '.join(states)})")
-        try:  # the start is built here: no loop is running yet
-            self._use(self._load(controller, *self._build(controller, here=True)))
+        try:  # the start is built by the worker when there is one (no loop is running yet):
+            # its first job warms it (imports, the compiler, DAQP's objects), so that the run's
+            # first change does not wait for that
+            self._use(self._load(controller, *self._build(controller,
+                                                          here=self._worker is None)))
         except BaseException:
             self.close()
             raise
@@ -258,7 +263,8 @@ class CEngine:
 
     def make(self, plant, controller, estimator, *, x0=None, u_init=None) -> CStepper:
         """The C step of a run; its build worker starts now (before the loop pins its core
-        and takes the real-time policy), so that its imports overlap the run's setup."""
+        and takes the real-time policy) and builds the start: the run starts with the worker
+        warm, and its first change waits only for its own build."""
         worker = BuildWorker(preload=(__name__,), avoid_cpu=loop_cpu())
         try:
             return CStepper(plant, controller, estimator, x0=x0, u_init=u_init, worker=worker)

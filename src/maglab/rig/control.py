@@ -29,6 +29,7 @@ import base64
 import copy
 import json
 import math
+import queue
 import selectors
 import socket
 import threading
@@ -128,7 +129,17 @@ class ControlServer(threading.Thread):
         self.pending: list = []  # (client, request, Change) waiting for the loop
         self.built: deque = deque()  # (client, request, Change | None, error) from builders
         self._block_pick: tuple | None = None  # the block stream's columns (_block_columns)
+        self._jobs: queue.SimpleQueue = queue.SimpleQueue()  # (client, base, op, request)
+        self._builder = threading.Thread(target=self._builder_loop, daemon=True,
+                                         name="maglab-rig-build")
         state.notify = self.wake
+
+    def start(self) -> None:
+        """Start the server and its builder thread (before the loop locks its memory: a
+        thread started later would have its whole stack faulted in and locked by the kernel
+        on the loop's core, ~10 ms measured with ``benchmarks/bench_rig.py --rebuilds``)."""
+        self._builder.start()
+        super().start()
 
     def post_event(self, event: dict, *, wait: float = 0.0) -> None:
         """Broadcast ``event`` (called by the loop) and wake the server; with ``wait`` [s],
@@ -191,6 +202,7 @@ class ControlServer(threading.Thread):
 
     def close(self) -> None:
         self._halt.set()
+        self._jobs.put(None)
         self.wake()
         self.join(timeout=2.0)
         self._wake_w.close()
@@ -318,8 +330,7 @@ class ControlServer(threading.Thread):
                     op == "set_reference" and req.get("name") is not None):
                 # built (and prepared) on a builder thread; this thread goes on reading (an
                 # emergency stop is never queued behind a redesign or a compile)
-                threading.Thread(target=self._build, args=(c, base, op, req), daemon=True,
-                                 name="maglab-rig-build").start()
+                self._jobs.put((c, base, op, req))
             elif op in ("set_reference", "stop", "estop"):
                 change = self._change(op, req)
                 if op == "estop":  # ahead of every change waiting in the mailbox
@@ -334,24 +345,41 @@ class ControlServer(threading.Thread):
         except (MaglabError, ValueError, TypeError, KeyError, OSError) as exc:
             self._send(c, {**base, "ok": False, "error": " ".join(str(exc).split())})
 
+    def _builder_loop(self) -> None:
+        """The builder thread: the changes that take work, one at a time (:meth:`_build`),
+        until :meth:`close`."""
+        from maglab.rig.realtime import join_the_loops_cpu
+
+        join_the_loops_cpu()
+        while True:
+            job = self._jobs.get()
+            if job is None:
+                return
+            self._build(*job)
+
     def _build(self, c: _Client, base: dict, op: str, req: dict) -> None:
-        """A builder thread on the loop's core (inherited from the server,
-        :func:`maglab.rig.realtime.join_the_loops_cpu`: a stall of another core cannot stop
+        """One change on the builder thread, which runs on the loop's core
+        (:func:`maglab.rig.realtime.join_the_loops_cpu`: a stall of another core cannot stop
         the loop on the interpreter lock). A gain change (a copy of the controller with new
         gains: milliseconds) runs at :func:`~maglab.rig.realtime.loading_priority`, so that no
         ordinary process preempts it while it holds the lock (the loop would wait: priority
         inversion); a design (``load_controller``, ``redesign``: up to seconds of work) at the
         ordinary policy (:func:`~maglab.rig.realtime.ordinary_priority`; a long real-time job
         would spend the core's real-time budget). The engine's ``prepare`` then does the slow
-        part (the C engine in its build worker process, :mod:`maglab.rig.worker`)."""
+        part out of this process (the C engine in its build worker, :mod:`maglab.rig.worker`)
+        at ``loading_priority`` too: the thread sleeps on the worker's pipe, and what it does
+        in the interpreter (pickling the job, unpickling and loading the library) is short;
+        at the ordinary policy, two busy processes on the loop's core preempted it while it
+        held the lock and the loop woke 10-15 ms late (``benchmarks/bench_rig.py --rebuilds
+        6 --hogs 2``: the ball lost at the second or third change)."""
         from maglab.rig.realtime import loading_priority, ordinary_priority
 
         short = op in ("set_gains", "set_reference")
         try:
             with loading_priority() if short else ordinary_priority():
                 change = self._change(op, req)
-            if change.kind == "controller":
-                with ordinary_priority():
+            if change.kind == "controller":  # the engine's slow part runs out of process
+                with loading_priority():
                     change.value = self.state.prepare(change.value)
             self.built.append((c, base, change, None))
         except (MaglabError, ValueError, TypeError, KeyError, OSError) as exc:
