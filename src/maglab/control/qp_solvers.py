@@ -14,8 +14,9 @@ the solution in that QP's own layout ``w = [U, s]`` (condensed) or ``[X, U, s]``
     slack per row and step is the same as one per side). The problem is the same QP; the
     slacks of the result are ``s = max(0, x_min - x_k, x_k - x_max)``. An active-set method
     stops at the exact solution of its final active set; the result is then *polished* on
-    that active set (:func:`_polish_kernel`): the moves at an active bound are set to the bound
-    itself and the others solved from the reduced KKT system, so the returned moves satisfy
+    that active set (:func:`maglab.control.mpc_step._polish_kernel`): the moves at an active
+    bound are set to the bound itself and the others solved from the reduced KKT system, so
+    the returned moves satisfy
     their bounds exactly (DAQP's own primal iterate can sit 1e-16..1e-10 outside them).
     Warm start: DAQP keeps the previous working set; a cold solve starts from the empty one.
 ``"osqp"``
@@ -48,10 +49,9 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from numba import njit
 
-import maglab._numba_cache  # noqa: F401  (before @njit(cache=True): the cache folder)
 from maglab.control.mpc_qp import MpcQp
+from maglab.control.mpc_step import _polish_kernel, _solution_kernel  # noqa: F401 (DAQP's result)
 from maglab.errors import DesignError, ParameterError
 
 __all__ = [
@@ -259,135 +259,28 @@ class DaqpBackend:
         return True, "solved", it, st, w, {"exitflag": int(flag), "polished": code == 1}
 
 
-@njit(cache=True)
-def _solution_kernel(H, f, As, bl, bu, c_lin, c_quad, x, lam, w):  # pragma: no cover (numba)
-    """DAQP's result ``x`` (moves) and multipliers ``lam`` to the QP's ``w = [U, s]``.
-
-    The moves are polished (:func:`_polish_kernel`) unless no bound is in DAQP's working set
-    and ``x`` lies inside the bounds; the slacks are ``s = max(0, lo - z, z - hi)`` of the
-    soft rows ``z = As U``. Returns 1 when polished, 0 when there was nothing to polish, -1
-    when the polish did not confirm the active set (``w`` then holds DAQP's own moves).
-    """
-    nu = H.shape[0]
-    ns = As.shape[0]
-    inside = True
-    for i in range(nu):
-        if lam[i] != 0.0 or x[i] < bl[i] or x[i] > bu[i]:
-            inside = False
-            break
-    code = 0
-    if not inside:
-        code = 1 if _polish_kernel(H, f, As, bl, bu, c_lin, c_quad, x, lam, w) else -1
-    if code != 1:
-        for i in range(nu):
-            w[i] = x[i]
-    for j in range(ns):
-        z = 0.0
-        for i in range(nu):
-            z += As[j, i] * w[i]
-        w[nu + j] = max(0.0, bl[nu + j] - z, z - bu[nu + j])
-    return code
-
-
-@njit(cache=True)
-def _polish_kernel(H, f, As, bl, bu, c_lin, c_quad, x, lam, U):  # pragma: no cover (numba)
-    """The moves re-solved on DAQP's final active set into ``U[:nu]``, the active bounds set
-    exactly; returns whether the result confirms the active set.
-
-    Active set from DAQP's multipliers (nonzero = in the working set; negative = lower
-    side): a bound ``i < nu`` fixes ``U_i`` at it (as does a move found outside its bounds);
-    a soft row whose multiplier exceeds its linear weight is violated (its slack cost
-    ``c_quad r^2 + c_lin r`` enters the cost with ``r`` the violation), one below holds the
-    row at its bound (an equality). The reduced KKT system of that problem is solved
-    directly; it is confirmed when the free moves lie inside their bounds and within 1e-6 of
-    DAQP's (a wrong active set moves them by far more than DAQP's tolerance).
-    """
-    nu = H.shape[0]
-    ns = As.shape[0]
-    Heff = H.copy()
-    feff = f.copy()
-    fixed = np.zeros(nu, np.bool_)
-    for i in range(nu):
-        if lam[i] != 0.0 or x[i] < bl[i] or x[i] > bu[i]:
-            fixed[i] = True
-            U[i] = bl[i] if abs(x[i] - bl[i]) <= abs(x[i] - bu[i]) else bu[i]
-    held = np.zeros(ns, np.int64)  # +-1 held at hi / lo
-    for j in range(ns):
-        lj = lam[nu + j]
-        if lj == 0.0:
-            continue
-        upper = lj > 0.0
-        if abs(lj) > c_lin[j]:  # violated: slack cost c_q (sg (a'U - b))^2 + c_l sg (a'U - b)
-            b = bu[nu + j] if upper else bl[nu + j]
-            sg = 1.0 if upper else -1.0
-            for a in range(nu):
-                feff[a] += As[j, a] * (-2.0 * c_quad[j] * b + c_lin[j] * sg)
-                for c in range(nu):
-                    Heff[a, c] += 2.0 * c_quad[j] * As[j, a] * As[j, c]
-        else:
-            held[j] = 1 if upper else -1
-    nf = 0
-    for i in range(nu):
-        if not fixed[i]:
-            nf += 1
-    ne = 0
-    for j in range(ns):
-        if held[j] != 0:
-            ne += 1
-    free = np.empty(nf, np.int64)
-    k = 0
-    for i in range(nu):
-        if not fixed[i]:
-            free[k] = i
-            k += 1
-    dim = nf + ne
-    if nf == 0:
-        return True
-    K = np.zeros((dim, dim))
-    rhs = np.zeros(dim)
-    for a in range(nf):
-        ia = free[a]
-        r = -feff[ia]
-        for i in range(nu):
-            if fixed[i]:
-                r -= Heff[ia, i] * U[i]
-        rhs[a] = r
-        for c in range(nf):
-            K[a, c] = Heff[ia, free[c]]
-    e = nf
-    for j in range(ns):
-        if held[j] == 0:
-            continue
-        r = bu[nu + j] if held[j] > 0 else bl[nu + j]
-        for i in range(nu):
-            if fixed[i]:
-                r -= As[j, i] * U[i]
-        rhs[e] = r
-        for a in range(nf):
-            K[e, a] = As[j, free[a]]
-            K[a, e] = As[j, free[a]]
-        e += 1
-    if np.linalg.matrix_rank(K) < dim:
-        return False
-    sol = np.linalg.solve(K, rhs)
-    # confirm: finite, the free moves inside their bounds and near DAQP's iterate (a wrong
-    # active set moves them by far more than its tolerance)
-    for a in range(nf):
-        i = free[a]
-        v = sol[a]
-        if not np.isfinite(v) or v < bl[i] or v > bu[i] or abs(v - x[i]) > 1e-6:
-            return False
-        U[i] = v
-    return True
-
-
 # ----------------------------------------------------------------------------- OSQP
-class OsqpBackend:
+class _SetUpAgain:
+    """Pickling by construction: a copy is the backend set up again from its QP, settings and
+    warm-start flag (the solver libraries' objects do not pickle), from a cold start; a
+    Hessian given by ``update_hessian`` is not carried over (the next one is)."""
+
+    def __reduce__(self):
+        return (_set_up_again, (type(self), self._built_from))
+
+
+def _set_up_again(cls, built_from):
+    qp, settings, warm_start = built_from
+    return cls(qp, settings, warm_start=warm_start)
+
+
+class OsqpBackend(_SetUpAgain):
     """OSQP on the QP as built (either form); module docstring for the settings."""
 
     name = "osqp"
 
     def __init__(self, qp: MpcQp, settings: dict, *, warm_start: bool = True):
+        self._built_from = (qp, dict(settings), warm_start)
         osqp = _import("osqp")
         self.settings = dict(settings)
         self.settings.setdefault("warm_starting", bool(warm_start))
@@ -486,12 +379,13 @@ class _OsqpCalls:
 
 
 # ----------------------------------------------------------------------------- ProxQP
-class ProxsuiteBackend:
+class ProxsuiteBackend(_SetUpAgain):
     """ProxQP (dense backend) on the QP as built (either form); module docstring."""
 
     name = "proxsuite"
 
     def __init__(self, qp: MpcQp, settings: dict, *, warm_start: bool = True):
+        self._built_from = (qp, dict(settings), warm_start)
         _import("proxsuite")
         from proxsuite import proxqp
 

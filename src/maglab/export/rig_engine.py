@@ -19,8 +19,8 @@ at a real-time priority below the loop's (:func:`~maglab.rig.realtime.loading_pr
 the loop then swaps the loaded step in. The worker starts with the engine and builds the
 run's start design (its first job warms it: imports, the compiler, DAQP's objects), so that
 the first change does not wait for it. A design that cannot be pickled to the worker is
-exported and compiled on the builder thread at the ordinary policy (every standard design
-pickles: the MPC's DAQP solver is set up again on unpickling). The swap is bumpless as the runtime's: the estimate
+exported and compiled on the builder thread at the ordinary policy (an MPC pickles: its QP
+solver is set up again on unpickling). The swap is bumpless as the runtime's: the estimate
 and the previous input carry over; for a controller with a linear form the new states are
 corrected by :func:`~maglab.rig.stepper.bumpless_states` (written into the new ``xc``) so that
 its first command is the held one; an MPC or a gain-scheduled PID starts from its ``init``,
@@ -208,7 +208,8 @@ class CStepper:
         an array that is not contiguous float64)."""
         self._y_obj, self._py = y, None
         if (self._direct and self._pu is not None and isinstance(y, np.ndarray)
-                and y.dtype == np.float64 and y.flags.c_contiguous and y.shape == self._index.shape):
+                and y.dtype == np.float64 and y.flags.c_contiguous
+                and y.shape == self._index.shape):
             ffi = self._host._ffi
             self._py = ffi.cast("double *", ffi.from_buffer(y))
 
