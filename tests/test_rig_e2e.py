@@ -381,15 +381,8 @@ def test_c_engine_runs_the_loop_and_swaps_recompiled_gains(shared_rig, tmp_path)
             code, out, err = _finish(proc)
             side = tmp_path / "run" / "pid_anti_windup-kf.json"
             trip = json.loads(side.read_text()).get("trip") if side.exists() else None
-            account = (f"set_gains: {gains}; the run's trip {trip}, exit {code}: "
-                       f"{(out + err)[-600:]}")
-            ended = gains.get("error") == "the run has ended"
-            if ended and (trip or {}).get("reason") == "envelope":
-                # the known open defect of issue 15's note: on a loaded machine a stall during
-                # the rebuild can still lose the ball (bench_rig.py --rebuilds --hogs);
-                # recorded with the run's own account, never passed as a success
-                pytest.xfail(f"the ball was lost during the C rebuild: {account}")
-            raise AssertionError(account)
+            raise AssertionError(f"set_gains: {gains}; the run's trip {trip}, exit {code}: "
+                                 f"{(out + err)[-600:]}")
         time.sleep(0.5)
         assert client.call({"op": "stop"})["ok"]
     finally:
