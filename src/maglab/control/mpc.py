@@ -80,7 +80,7 @@ from maglab.control.mpc_qp import (
     build_sparse_qp,
     prediction_matrices,
 )
-from maglab.control.mpc_step import mpc_finish, mpc_prepare
+from maglab.control.mpc_step import mpc_finish_packed, mpc_prepare_packed, pack
 from maglab.control.qp_solvers import (
     DEFAULT_SOLVER,
     DEFAULT_SOLVER_SETTINGS,
@@ -498,65 +498,71 @@ class MpcController(ControllerBase):
 
 class _DaqpStep:
     """:meth:`MpcController.step` on DAQP through the compiled kernels of
-    :mod:`maglab.control.mpc_step` and preallocated arrays (the same equations as the numpy
-    path of ``step``, which it replaces for DAQP; ``tests/test_mpc_step.py``)."""
+    :mod:`maglab.control.mpc_step` on two packed buffers (the same equations as the numpy
+    path of ``step``, which it replaces for DAQP; ``tests/test_mpc_step.py``). The state
+    (``d``, ``dx_prev``, ``du_prev``) stays the controller's; a pickled copy packs its buffers
+    again at its first step (views of a buffer do not survive pickling)."""
 
     def __init__(self, ctrl: MpcController, backend: DaqpBackend) -> None:
-        qp = ctrl._qp
-        n, m = ctrl.n_states, ctrl.n_inputs
-        lower, upper = backend.bound_rows()
-        c = np.ascontiguousarray
         self.ctrl, self.backend = ctrl, backend
-        self.bounds = (c(ctrl._Wx[lower]), c(ctrl._Wd[lower]), c(ctrl._wr[lower]),
-                       c(ctrl._l0[lower]), c(ctrl._Wx[upper]), c(ctrl._Wd[upper]),
-                       c(ctrl._wr[upper]), c(ctrl._u0[upper]))
-        nu = backend._nu
-        self.cost = (bool(ctrl._update_q), c(ctrl._Wqx[:nu]), c(ctrl._Wqd[:nu]),
-                     c(ctrl._wqr[:nu]), c(ctrl._q0[:nu]))
-        self.gain = ctrl.disturbance_gain if ctrl.offset_free == "disturbance" else 0.0
-        self.f = np.array(backend._f)  # DAQP keeps pointers to f, bl, bu between the calls
-        self.bl = np.zeros(lower.size)
-        self.bu = np.zeros(upper.size)
-        self.dx = np.zeros(n)
-        self.xs_us = np.zeros(n + m)
-        self.w = np.zeros(nu + backend._nsl)
-        self.u_raw, self.u = np.zeros(m), np.zeros(m)
-        self.du_prev, self.dx_prev = np.zeros(m), np.zeros(n)
-        self.out = np.zeros(3)
+        self._ws = None
+
+    def __getstate__(self) -> dict:
+        return {"ctrl": self.ctrl, "backend": self.backend}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state, _ws=None)
+
+    def _pack(self) -> None:
+        ctrl, backend = self.ctrl, self.backend
+        qp = ctrl._qp
+        n, m, nu = ctrl.n_states, ctrl.n_inputs, backend._nu
+        lower, upper = backend.bound_rows()
+        self._ws, self._iw, v = pack({
+            "x_op": ctrl._x_op, "A": ctrl._A, "B": ctrl._B, "Mr": ctrl._Mr, "Md": ctrl._Md,
+            "xs_us": np.zeros(n + m), "Wx_l": ctrl._Wx[lower], "Wd_l": ctrl._Wd[lower],
+            "wr_l": ctrl._wr[lower], "l0_l": ctrl._l0[lower], "Wx_u": ctrl._Wx[upper],
+            "Wd_u": ctrl._Wd[upper], "wr_u": ctrl._wr[upper], "u0_u": ctrl._u0[upper],
+            "Wqx": ctrl._Wqx[:nu], "Wqd": ctrl._Wqd[:nu], "wqr": ctrl._wqr[:nu],
+            "q0": ctrl._q0[:nu], "f": backend._f, "bl": np.zeros(lower.size),
+            "bu": np.zeros(upper.size), "dx": np.zeros(n), "H": backend._H, "As": backend._As,
+            "c_lin": backend._c_lin, "c_quad": backend._c_quad,
+            "w": np.zeros(nu + backend._nsl), "Su": ctrl._Su, "s_scale": ctrl._s_scale,
+            "K": ctrl.K_terminal, "u_op": ctrl._u_op, "u_min": ctrl.u_min,
+            "u_max": ctrl.u_max, "u_raw": np.zeros(m), "u": np.zeros(m),
+            "du_prev": np.zeros(m), "dx_prev": np.zeros(n), "out": np.zeros(3)})
+        self.v = v  # DAQP keeps pointers to f, bl, bu (views of the buffer) between calls
         s_slice = qp.s_slice if qp.ns else slice(0, 0)
-        self.soft = (int(s_slice.start), int(s_slice.stop), c(ctrl._s_scale))
-        self.last = (np.zeros(self.w.size), np.zeros(n + m), np.zeros(n))
+        self.soft = (ctrl._iu, int(s_slice.start), int(s_slice.stop))
+        self.gain = ctrl.disturbance_gain if ctrl.offset_free == "disturbance" else 0.0
+        self.update_q = bool(ctrl._update_q)
+        self.last = (np.zeros(v["w"].size), np.zeros(n + m), np.zeros(n))
 
     def step(self, x, r: float):
         """The command (a new array ``(m,)``), or ``None`` for a non-finite ``x`` or ``r``
         (the numpy path's fallback handles it)."""
-        ctrl = self.ctrl
-        d = ctrl._d
+        if self._ws is None:
+            self._pack()
+        ctrl, v, ws, iw = self.ctrl, self.v, self._ws, self._iw
         prev = ctrl._dx_prev
         has_prev = prev is not None
-        r = r - ctrl._y_op
-        if not mpc_prepare(x, r, ctrl._x_op, d, self.dx, prev if has_prev else self.dx_prev,
-                           ctrl._du_prev, has_prev, self.gain, ctrl._A, ctrl._B, ctrl._Mr,
-                           ctrl._Md, self.xs_us, *self.bounds, *self.cost, self.f, self.bl,
-                           self.bu):
+        if not mpc_prepare_packed(x, r - ctrl._y_op, ctrl._d,
+                                  prev if has_prev else v["dx_prev"], ctrl._du_prev,
+                                  has_prev, self.gain, self.update_q, ws, iw):
             return None
         backend = self.backend
         try:
-            flag, info = backend.solve_bounds(self.f, self.bl, self.bu)
+            flag, info = backend.solve_bounds(v["f"], v["bl"], v["bu"])
             solved = flag in (1, 2)
             x_qp, lam = info["x"], info["lam"]
             status = "solved" if solved else f"daqp exitflag {flag}"
         except Exception as exc:  # never let the solver stop the loop
             backend.cold_start()
-            flag, info, solved, x_qp, lam = None, None, False, self.w, self.w
+            flag, info, solved, x_qp, lam = None, None, False, v["w"], v["w"]
             status = f"solver error: {exc}"
-        lo, hi, s_scale = self.soft
-        out = self.out
-        mpc_finish(solved, x_qp, lam, backend._H, self.f, backend._As, self.bl, self.bu,
-                   backend._c_lin, backend._c_quad, self.w, ctrl._iu, ctrl._Su, lo, hi,
-                   s_scale, self.xs_us, self.dx, ctrl.K_terminal, ctrl._u_op, ctrl.u_min,
-                   ctrl.u_max, self.u_raw, self.u, self.du_prev, self.dx_prev, out)
-        ctrl._dx_prev, ctrl._du_prev = self.dx_prev, self.du_prev
+        mpc_finish_packed(solved, x_qp, lam, *self.soft, ws, iw)
+        ctrl._dx_prev, ctrl._du_prev = v["dx_prev"], v["du_prev"]
+        out = v["out"]
         if info is None:
             result = {"fallback": True, "status": status, "iterations": 0}
         else:
@@ -566,15 +572,15 @@ class _DaqpStep:
                       "exitflag": int(flag)}
             if solved:
                 w, xs_us, dx = self.last
-                w[:], xs_us[:], dx[:] = self.w, self.xs_us, self.dx
+                w[:], xs_us[:], dx[:] = v["w"], v["xs_us"], v["dx"]
                 ctrl._last = self.last
                 result["polished"] = out[0] == 1.0
                 result["max_violation"] = max(0.0, float(out[1]))
         counts = ctrl._counts
         counts["max_iterations"] = max(counts["max_iterations"], result["iterations"])
-        result["u_unclipped"] = self.u_raw.copy()
+        result["u_unclipped"] = v["u_raw"].copy()
         ctrl._count(result)
-        return self.u.copy()
+        return v["u"].copy()
 
 
 def _affine_in_measurement(G, target_map, x_scale, u_scale):

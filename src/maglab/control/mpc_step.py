@@ -23,7 +23,78 @@ from numba import njit
 
 import maglab._numba_cache  # noqa: F401  (before @njit(cache=True): the cache folder)
 
-__all__ = ["mpc_prepare", "mpc_finish"]
+__all__ = ["mpc_prepare", "mpc_finish", "PACKED", "pack", "mpc_prepare_packed",
+           "mpc_finish_packed"]
+
+#: The arrays of the packed kernels (:func:`pack`), in the order of their slots in ``ws``:
+#: the design's matrices and vectors (read) and the step's own vectors (written).
+PACKED = ("x_op", "A", "B", "Mr", "Md", "xs_us", "Wx_l", "Wd_l", "wr_l", "l0_l", "Wx_u",
+          "Wd_u", "wr_u", "u0_u", "Wqx", "Wqd", "wqr", "q0", "f", "bl", "bu", "dx", "H", "As",
+          "c_lin", "c_quad", "w", "Su", "s_scale", "K", "u_op", "u_min", "u_max", "u_raw",
+          "u", "du_prev", "dx_prev", "out")
+(_X_OP, _A, _B, _MR, _MD, _XS_US, _WX_L, _WD_L, _WR_L, _L0_L, _WX_U, _WD_U, _WR_U, _U0_U,
+ _WQX, _WQD, _WQR, _Q0, _F, _BL, _BU, _DX, _H, _AS, _C_LIN, _C_QUAD, _W, _SU, _S_SCALE, _K,
+ _U_OP, _U_MIN, _U_MAX, _U_RAW, _U, _DU_PREV, _DX_PREV, _OUT) = range(len(PACKED))
+
+
+def pack(arrays: dict) -> tuple[np.ndarray, np.ndarray, dict]:
+    """``arrays`` (every name of :data:`PACKED`, float, 1-D or 2-D) copied into one float64
+    buffer ``ws``; ``iw`` (int64) holds each slot's start, end, rows and columns (0 for a
+    vector). Returns ``(ws, iw, views)``, ``views`` the name -> view of ``ws``. Two buffers
+    instead of forty arrays: a call touches two Python objects, which is what a sample pays
+    for when it starts with cold caches (the loop's core runs the rig, the kernel's network
+    path and a sleep between two samples)."""
+    flat = [np.ascontiguousarray(arrays[name], dtype=np.float64) for name in PACKED]
+    iw = np.zeros(4 * len(flat), dtype=np.int64)
+    at = 0
+    for i, a in enumerate(flat):
+        iw[4 * i:4 * i + 4] = (at, at + a.size, a.shape[0] if a.ndim else 1,
+                               a.shape[1] if a.ndim == 2 else 0)
+        at += a.size
+    ws = np.empty(at)
+    views = {}
+    for i, (name, a) in enumerate(zip(PACKED, flat, strict=True)):
+        v = ws[iw[4 * i]:iw[4 * i + 1]]
+        v[:] = a.ravel()
+        views[name] = v.reshape(a.shape) if a.ndim == 2 else v
+    return ws, iw, views
+
+
+@njit(inline="always")
+def _v(ws, iw, i):  # pragma: no cover (numba)
+    return ws[iw[4 * i]:iw[4 * i + 1]]
+
+
+@njit(inline="always")
+def _m(ws, iw, i):  # pragma: no cover (numba)
+    return ws[iw[4 * i]:iw[4 * i + 1]].reshape((iw[4 * i + 2], iw[4 * i + 3]))
+
+
+@njit(cache=True, nogil=True)
+def mpc_prepare_packed(x, r, d, dx_prev, du_prev, has_prev, gain, update_q, ws,
+                       iw):  # pragma: no cover (numba)
+    """:func:`mpc_prepare` on :func:`pack`'s buffers (the state ``d``, ``dx_prev``,
+    ``du_prev`` the controller's own)."""
+    return mpc_prepare(x, r, _v(ws, iw, _X_OP), d, _v(ws, iw, _DX), dx_prev, du_prev,
+                       has_prev, gain, _m(ws, iw, _A), _m(ws, iw, _B), _v(ws, iw, _MR),
+                       _m(ws, iw, _MD), _v(ws, iw, _XS_US), _m(ws, iw, _WX_L),
+                       _m(ws, iw, _WD_L), _v(ws, iw, _WR_L), _v(ws, iw, _L0_L),
+                       _m(ws, iw, _WX_U), _m(ws, iw, _WD_U), _v(ws, iw, _WR_U),
+                       _v(ws, iw, _U0_U), update_q, _m(ws, iw, _WQX), _m(ws, iw, _WQD),
+                       _v(ws, iw, _WQR), _v(ws, iw, _Q0), _v(ws, iw, _F), _v(ws, iw, _BL),
+                       _v(ws, iw, _BU))
+
+
+@njit(cache=True, nogil=True)
+def mpc_finish_packed(solved, x, lam, iu, s_lo, s_hi, ws, iw):  # pragma: no cover (numba)
+    """:func:`mpc_finish` on :func:`pack`'s buffers (``du_prev``, ``dx_prev``, ``out`` and
+    the command ``u`` in its slots)."""
+    mpc_finish(solved, x, lam, _m(ws, iw, _H), _v(ws, iw, _F), _m(ws, iw, _AS),
+               _v(ws, iw, _BL), _v(ws, iw, _BU), _v(ws, iw, _C_LIN), _v(ws, iw, _C_QUAD),
+               _v(ws, iw, _W), iu, _v(ws, iw, _SU), s_lo, s_hi, _v(ws, iw, _S_SCALE),
+               _v(ws, iw, _XS_US), _v(ws, iw, _DX), _m(ws, iw, _K), _v(ws, iw, _U_OP),
+               _v(ws, iw, _U_MIN), _v(ws, iw, _U_MAX), _v(ws, iw, _U_RAW), _v(ws, iw, _U),
+               _v(ws, iw, _DU_PREV), _v(ws, iw, _DX_PREV), _v(ws, iw, _OUT))
 
 # The kernels call each other within this file only: numba's cache checks a function's own
 # source file, not its callees' (maglab._numba_cache).
