@@ -501,11 +501,12 @@ class _DaqpStep:
     :mod:`maglab.control.mpc_step` on two packed buffers (the same equations as the numpy
     path of ``step``, which it replaces for DAQP; ``tests/test_mpc_step.py``). The state
     (``d``, ``dx_prev``, ``du_prev``) stays the controller's; a pickled copy packs its buffers
-    again at its first step (views of a buffer do not survive pickling)."""
+    again at its first step (views of a buffer do not survive pickling, and the controller is
+    not yet restored when this object is)."""
 
     def __init__(self, ctrl: MpcController, backend: DaqpBackend) -> None:
         self.ctrl, self.backend = ctrl, backend
-        self._ws = None
+        self._pack()  # with the design (a builder thread's), not at a loop's first sample
 
     def __getstate__(self) -> dict:
         return {"ctrl": self.ctrl, "backend": self.backend}
