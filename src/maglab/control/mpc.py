@@ -80,10 +80,12 @@ from maglab.control.mpc_qp import (
     build_sparse_qp,
     prediction_matrices,
 )
+from maglab.control.mpc_step import mpc_finish_packed, mpc_prepare_packed, pack
 from maglab.control.qp_solvers import (
     DEFAULT_SOLVER,
     DEFAULT_SOLVER_SETTINGS,
     QP_SOLVERS,
+    DaqpBackend,
     make_backend,
 )
 from maglab.errors import DesignError, ParameterError
@@ -289,6 +291,7 @@ class MpcController(ControllerBase):
         self._l0 = np.maximum(qp.l0, -big)
         self._u0 = np.minimum(qp.u0, big)
         self._backend = backend
+        self._fast = _DaqpStep(self, backend) if isinstance(backend, DaqpBackend) else None
         self.solve_times: list[float] = []
         self.last_info: dict = {}
         self.reset()
@@ -410,6 +413,11 @@ class MpcController(ControllerBase):
         x = np.asarray(x_hat, dtype=float)
         if x.shape != (n,):
             raise ParameterError(f"MpcController.step: x_hat must have shape ({n},), got {x.shape}")
+        if self._fast is not None:  # DAQP: the compiled step (maglab.control.mpc_step)
+            u = self._fast.step(x, float(reference))
+            if u is not None:
+                self.solve_times.append(time.perf_counter() - t0)
+                return u
         dx = x - self._x_op
         r = float(reference) - self._y_op
         d = self._d
@@ -460,14 +468,18 @@ class MpcController(ControllerBase):
             xs_us = self._Mr * r0 - self._Md @ d
             u = np.clip(self._u_op + xs_us[n:], self.u_min, self.u_max)  # hold the target
             self._dx_prev = None
+        self._count(info)
+        self.solve_times.append(time.perf_counter() - t0)
+        return u
+
+    def _count(self, info: dict) -> None:
+        """``info`` becomes :attr:`last_info`; the step and a fallback are counted."""
         self.last_info = info
         self._counts["steps"] += 1
         if info["fallback"]:
             self._counts["fallbacks"] += 1
             reasons = self._fallback_reasons
             reasons[info["status"]] = reasons.get(info["status"], 0) + 1
-        self.solve_times.append(time.perf_counter() - t0)
-        return u
 
     def realization(self):
         """Not defined: the constrained MPC is not linear up to the clip (``linear_form()``
@@ -482,6 +494,94 @@ class MpcController(ControllerBase):
             f"MpcController(Ts={self.Ts:g} s, N={self.horizon}, Nc={self.control_horizon}, "
             f"offset_free={self.offset_free!r}, states {list(self.model.state_names)})"
         )
+
+
+class _DaqpStep:
+    """:meth:`MpcController.step` on DAQP through the compiled kernels of
+    :mod:`maglab.control.mpc_step` on two packed buffers (the same equations as the numpy
+    path of ``step``, which it replaces for DAQP; ``tests/test_mpc_step.py``). The state
+    (``d``, ``dx_prev``, ``du_prev``) stays the controller's; a pickled copy packs its buffers
+    again at its first step (views of a buffer do not survive pickling, and the controller is
+    not yet restored when this object is)."""
+
+    def __init__(self, ctrl: MpcController, backend: DaqpBackend) -> None:
+        self.ctrl, self.backend = ctrl, backend
+        self._pack()  # with the design (a builder thread's), not at a loop's first sample
+
+    def __getstate__(self) -> dict:
+        return {"ctrl": self.ctrl, "backend": self.backend}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state, _ws=None)
+
+    def _pack(self) -> None:
+        ctrl, backend = self.ctrl, self.backend
+        qp = ctrl._qp
+        n, m, nu = ctrl.n_states, ctrl.n_inputs, backend._nu
+        lower, upper = backend.bound_rows()
+        self._ws, self._iw, v = pack({
+            "x_op": ctrl._x_op, "A": ctrl._A, "B": ctrl._B, "Mr": ctrl._Mr, "Md": ctrl._Md,
+            "xs_us": np.zeros(n + m), "Wx_l": ctrl._Wx[lower], "Wd_l": ctrl._Wd[lower],
+            "wr_l": ctrl._wr[lower], "l0_l": ctrl._l0[lower], "Wx_u": ctrl._Wx[upper],
+            "Wd_u": ctrl._Wd[upper], "wr_u": ctrl._wr[upper], "u0_u": ctrl._u0[upper],
+            "Wqx": ctrl._Wqx[:nu], "Wqd": ctrl._Wqd[:nu], "wqr": ctrl._wqr[:nu],
+            "q0": ctrl._q0[:nu], "f": backend._f, "bl": np.zeros(lower.size),
+            "bu": np.zeros(upper.size), "dx": np.zeros(n), "H": backend._H, "As": backend._As,
+            "c_lin": backend._c_lin, "c_quad": backend._c_quad,
+            "w": np.zeros(nu + backend._nsl), "Su": ctrl._Su, "s_scale": ctrl._s_scale,
+            "K": ctrl.K_terminal, "u_op": ctrl._u_op, "u_min": ctrl.u_min,
+            "u_max": ctrl.u_max, "u_raw": np.zeros(m), "u": np.zeros(m),
+            "du_prev": np.zeros(m), "dx_prev": np.zeros(n), "out": np.zeros(3)})
+        self.v = v  # DAQP keeps pointers to f, bl, bu (views of the buffer) between calls
+        s_slice = qp.s_slice if qp.ns else slice(0, 0)
+        self.soft = (ctrl._iu, int(s_slice.start), int(s_slice.stop))
+        self.gain = ctrl.disturbance_gain if ctrl.offset_free == "disturbance" else 0.0
+        self.update_q = bool(ctrl._update_q)
+        self.last = (np.zeros(v["w"].size), np.zeros(n + m), np.zeros(n))
+
+    def step(self, x, r: float):
+        """The command (a new array ``(m,)``), or ``None`` for a non-finite ``x`` or ``r``
+        (the numpy path's fallback handles it)."""
+        if self._ws is None:
+            self._pack()
+        ctrl, v, ws, iw = self.ctrl, self.v, self._ws, self._iw
+        prev = ctrl._dx_prev
+        has_prev = prev is not None
+        if not mpc_prepare_packed(x, r - ctrl._y_op, ctrl._d,
+                                  prev if has_prev else v["dx_prev"], ctrl._du_prev,
+                                  has_prev, self.gain, self.update_q, ws, iw):
+            return None
+        backend = self.backend
+        try:
+            flag, info = backend.solve_bounds(v["f"], v["bl"], v["bu"])
+            solved = flag in (1, 2)
+            x_qp, lam = info["x"], info["lam"]
+            status = "solved" if solved else f"daqp exitflag {flag}"
+        except Exception as exc:  # never let the solver stop the loop
+            backend.cold_start()
+            flag, info, solved, x_qp, lam = None, None, False, v["w"], v["w"]
+            status = f"solver error: {exc}"
+        mpc_finish_packed(solved, x_qp, lam, *self.soft, ws, iw)
+        ctrl._dx_prev, ctrl._du_prev = v["dx_prev"], v["du_prev"]
+        out = v["out"]
+        if info is None:
+            result = {"fallback": True, "status": status, "iterations": 0}
+        else:
+            result = {"fallback": out[2] == 0.0, "status": status,
+                      "iterations": int(info["iterations"]),
+                      "solve_time": float(info["solve_time"]), "max_violation": 0.0,
+                      "exitflag": int(flag)}
+            if solved:
+                w, xs_us, dx = self.last
+                w[:], xs_us[:], dx[:] = v["w"], v["xs_us"], v["dx"]
+                ctrl._last = self.last
+                result["polished"] = out[0] == 1.0
+                result["max_violation"] = max(0.0, float(out[1]))
+        counts = ctrl._counts
+        counts["max_iterations"] = max(counts["max_iterations"], result["iterations"])
+        result["u_unclipped"] = v["u_raw"].copy()
+        ctrl._count(result)
+        return v["u"].copy()
 
 
 def _affine_in_measurement(G, target_map, x_scale, u_scale):

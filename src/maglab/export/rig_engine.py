@@ -14,11 +14,13 @@ Online changes (gains, another design, a redesign): the new design is exported a
 into a library of its own (a new prefix, so an MPC's static DAQP workspace is its own) by
 :meth:`CStepper.prepare` in a build worker, a child process (:mod:`maglab.rig.worker`: in
 the loop's process a builder thread preempted while it held the interpreter lock kept the loop
-waiting, and the ball was lost); the builder thread only loads the built library, briefly at a
-real-time priority below the loop's (:func:`~maglab.rig.realtime.loading_priority`), and the
-loop then swaps the loaded step in. A design that cannot be sent to the worker (an MPC holds
-its solver module) is exported and compiled on the builder thread at the ordinary policy.
-The swap is bumpless as the runtime's: the estimate
+waiting, and the ball was lost); the builder thread waits for it and loads the built library
+at a real-time priority below the loop's (:func:`~maglab.rig.realtime.loading_priority`), and
+the loop then swaps the loaded step in. The worker starts with the engine and builds the
+run's start design (its first job warms it: imports, the compiler, DAQP's objects), so that
+the first change does not wait for it. A design that cannot be pickled to the worker is
+exported and compiled on the builder thread at the ordinary policy (an MPC pickles: its QP
+solver is set up again on unpickling). The swap is bumpless as the runtime's: the estimate
 and the previous input carry over; for a controller with a linear form the new states are
 corrected by :func:`~maglab.rig.stepper.bumpless_states` (written into the new ``xc``) so that
 its first command is the held one; an MPC or a gain-scheduled PID starts from its ``init``,
@@ -95,7 +97,7 @@ class CStepper:
     def __init__(self, plant, controller, estimator, *, x0=None, u_init=None,
                  work_dir=None, worker: BuildWorker | None = None) -> None:
         check_rig_design(controller, estimator)
-        self._worker = worker  # the changes' build worker (started at the first change)
+        self._worker = worker  # the build worker (the start's and the changes' builds)
         self.plant = plant
         self.estimator = estimator
         self._est_form = getattr(estimator, "linear_form", lambda: None)()
@@ -113,8 +115,11 @@ class CStepper:
             raise ParameterError(f"--engine c: the estimator's states "
                                  f"({', '.join(estimator.state_names)}) are not the plant's "
                                  f"({', '.join(states)})")
-        try:  # the start is built here: no loop is running yet
-            self._use(self._load(controller, *self._build(controller, here=True)))
+        try:  # the start is built by the worker when there is one (no loop is running yet):
+            # its first job warms it (imports, the compiler, DAQP's objects), so that the run's
+            # first change does not wait for that
+            self._use(self._load(controller, *self._build(controller,
+                                                          here=self._worker is None)))
         except BaseException:
             self.close()
             raise
@@ -154,6 +159,17 @@ class CStepper:
         self.x_hat = mod.xe if mod.xe is not None else self._no_estimate
         self._host = mod.host
         self._index = mod.y_index
+        host = mod.host
+        ffi = host._ffi
+        # the hot path (step): one cffi call on pointers made once, the command written into
+        # self.u itself; the measurement read in place when the export takes the rig's
+        # measurements as they come (float64, in order), else gathered into host.y
+        self._call, self._cstate = host._step, host.state
+        self._direct = host.dtype == np.float64 and np.array_equal(
+            mod.y_index, np.arange(len(self.plant.outputs)))
+        self._pu = ffi.cast("double *", ffi.from_buffer(self.u)) if \
+            host.dtype == np.float64 else None
+        self._y_obj = self._py = None
 
     def reset(self) -> None:
         """``NAME_init``, then the estimate at ``x0`` and the previous input ``u_init``."""
@@ -178,8 +194,24 @@ class CStepper:
         """The command ``u`` (m,) for the rig's measurement ``y`` (p,) and reference ``r``."""
         if self._pending is not None:
             self._switch(y, r)
-        self.u[:] = self._host.step_from(y, self._index, r)
+        if y is not self._y_obj:  # a new measurement array (the rig's is the same each sample)
+            self._bind_measurement(y)
+        if self._py is None:
+            self.u[:] = self._host.step_from(y, self._index, r)
+        else:
+            self._call(self._cstate, self._py, r, self._pu)
         return self.u
+
+    def _bind_measurement(self, y) -> None:
+        """The pointer the step reads ``y`` through (kept with ``y``, which the rig's reading
+        updates in place), or ``None``: gathered by ``step_from`` (a reordering export, float32,
+        an array that is not contiguous float64)."""
+        self._y_obj, self._py = y, None
+        if (self._direct and self._pu is not None and isinstance(y, np.ndarray)
+                and y.dtype == np.float64 and y.flags.c_contiguous
+                and y.shape == self._index.shape):
+            ffi = self._host._ffi
+            self._py = ffi.cast("double *", ffi.from_buffer(y))
 
     # --------------------------------------------------------------- changes
     def swap(self, prepared) -> None:
@@ -232,7 +264,8 @@ class CEngine:
 
     def make(self, plant, controller, estimator, *, x0=None, u_init=None) -> CStepper:
         """The C step of a run; its build worker starts now (before the loop pins its core
-        and takes the real-time policy), so that its imports overlap the run's setup."""
+        and takes the real-time policy) and builds the start: the run starts with the worker
+        warm, and its first change waits only for its own build."""
         worker = BuildWorker(preload=(__name__,), avoid_cpu=loop_cpu())
         try:
             return CStepper(plant, controller, estimator, x0=x0, u_init=u_init, worker=worker)

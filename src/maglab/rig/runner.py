@@ -56,7 +56,8 @@ def run_on_rig(rig_url: str, *, plant, controller: str, estimator: str,
                control: str | None = None, position: float | None = None,
                open_timeout: float = 5.0, realtime: bool = True, on_ready=None,
                console_line=None, limits=None, watchdog: int = 20,
-               safety: dict | None = None, engine=None, plant_options: dict | None = None):
+               safety: dict | None = None, engine=None, plant_options: dict | None = None,
+               trace=None):
     """One real-time run (see the module docstring); returns a :class:`~maglab.rig.loop.RigRun`.
 
     ``watchdog``: periods without a measurement before the host gives the rig up, also
@@ -67,7 +68,8 @@ def run_on_rig(rig_url: str, *, plant, controller: str, estimator: str,
     the Inteco ``model``/``coils`` options of a ``virtual:PRESET`` rig's plant;
     ``reference``: a name, ``file:PATH`` or a constant such as ``10mm``; ``None``, the
     plant family's standard test (:func:`maglab.experiments.designs.default_reference`, as
-    ``maglab simulate``)."""
+    ``maglab simulate``); ``trace``: :func:`~maglab.rig.loop.run_loop`'s per-sample
+    instants."""
     from maglab.experiments.designs import default_reference
     from maglab.sim import reference_by_name
 
@@ -110,7 +112,7 @@ def run_on_rig(rig_url: str, *, plant, controller: str, estimator: str,
                             build_controller=rebuild, limits=limits, realtime=realtime,
                             safety={"host_watchdog": watchdog, **(safety or {})},
                             stem=log_stem(controller, estimator), on_ready=on_ready,
-                            console_line=console_line)
+                            console_line=console_line, trace=trace)
         finally:
             rig.close()
     finally:
