@@ -30,7 +30,7 @@ KERNEL_PRESETS = ("inteco-rig", "agh", "manna", "magnetoshield")
 
 def precompile_tasks() -> list[tuple[str, list[str]]]:
     """``(name, argv)`` of every task, longest first (measured cold: the nonlinear laws with
-    the EKF, NMPC, then the loops, the Python loop with the UKF, the rig's step)."""
+    the EKF, NMPC, the linear MPC, then the loops, the Python loop with the UKF, the rig's step)."""
     tasks: list[tuple[str, list[str]]] = []
     short = ["--duration", "0.02s", "--json"]
     for p in KERNEL_PRESETS:  # the flat laws, the model inversion and the EKF step
@@ -38,6 +38,9 @@ def precompile_tasks() -> list[tuple[str, list[str]]]:
                                          "--estimator", "ekf", *short]))
     for p in KERNEL_PRESETS:  # NMPC's sensitivities, condensing and the QP's kernels
         tasks.append((f"nmpc/{p}", ["simulate", "--plant", p, "--controller", "nmpc", *short]))
+    # the linear MPC's step on DAQP (control.mpc_step: the same kernels for every family)
+    tasks.append(("mpc/inteco-rig", ["simulate", "--plant", "inteco-rig", "--controller", "mpc",
+                                     *short]))
     for p in KERNEL_PRESETS:  # the one-lane loop and the lanes loop
         tasks.append((f"simulate/{p}", ["simulate", "--plant", p, "--engine", "compiled",
                                         *short]))
