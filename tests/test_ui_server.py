@@ -186,14 +186,16 @@ def _loop_state():
 
 
 def test_block_stream_carries_the_same_samples_as_the_lines():
-    """``subscribe`` with ``format: block`` (the page's stream): the decimated rows as the
-    telemetry columns, float64 in base64, equal to the one-line-per-sample format's values."""
+    """``subscribe`` with ``format: block``: the decimated rows as the telemetry columns,
+    float64 in base64, equal to the one-line-per-sample format's values; with ``format:
+    shared`` (the page's stream) the client reads the same rows from the ring itself."""
     import base64
     import socket
 
     import numpy as np
 
     from maglab.rig.control import ControlServer
+    from maglab.rig.shared_ring import RingReader, telemetry_rows
 
     state = _loop_state()
     server = ControlServer("127.0.0.1", 0, state)
@@ -217,6 +219,14 @@ def test_block_stream_carries_the_same_samples_as_the_lines():
                   b'"every": 0.005}\n')
         bad.flush()
         assert json.loads(bad.readline())["ok"]
+        # the page's route: the ring in shared memory, read here (the endpoint does nothing)
+        shared_sock = socket.create_connection((host, int(port)), timeout=10)
+        shared = shared_sock.makefile("rwb")
+        shared.write(b'{"op": "subscribe", "id": 4, "format": "shared", "decimation": 7}\n')
+        shared.flush()
+        desc = json.loads(shared.readline())
+        assert desc["ok"] and desc["format"] == "shared" and desc["ring"]["count"] == 0
+        reader = RingReader.open(desc["ring"])
         # the loop writes 300 samples now (the server reads the ring at its own pace)
         ring = state.ring
         for k in range(300):
@@ -239,6 +249,12 @@ def test_block_stream_carries_the_same_samples_as_the_lines():
             blocks.append(data.reshape(msg["n"], width))
         block = np.concatenate(blocks)
         assert block[:, 0].tolist() == want == [m["k"] for m in lines]
+        ring_desc = desc["ring"]
+        mine = telemetry_rows(reader.poll(), ring_desc["pick"], ring_desc["scale"], 7)
+        assert mine.tolist() == block.tolist() and reader.dropped == 0
+        reader.close()
+        shared.close()
+        shared_sock.close()
         names = state.telemetry_columns()
         for m, row in zip(lines, block, strict=True):
             flat = [m["k"], m["t"], m["r"], *m["y"], *m["u"], *m["x_hat"], m["wake_us"],

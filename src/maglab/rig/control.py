@@ -10,9 +10,13 @@ MPC) on a builder thread of its own, so that the server keeps answering (a ``sto
 read from the recorder's ring buffer at the server's pace, decimated per subscriber; a
 subscriber that reads too slowly skips ahead (``dropped``) and its backlog is capped. A
 subscriber may take the stream as blocks (``"format": "block"``: every ``every`` seconds one
-line with the new rows as base64 float64, cut from the ring with numpy; the live page's
-route) instead of one JSON line per sample: the interpreter is held a few microseconds per
-block instead of a dict and a ``json.dumps`` per sample.
+line with the new rows as base64 float64, cut from the ring with numpy) instead of one JSON
+line per sample. Both are work in the loop's process, holding the interpreter (measured with
+``benchmarks/bench_ui_gil.py``: a deadline that falls in a block's pass wakes the loop some
+7 us late at the median, 130 us at p99). A client on the same machine takes the stream
+with none of that (``"format": "shared"``, the live page's route): the ring's rows are in
+shared memory from the start (:mod:`maglab.rig.shared_ring`), the reply says where, and the
+client reads them in its own process at its own pace; this thread does nothing for it.
 
 The emergency stop has the shortest path: it is put at the head of the mailbox as soon as
 its line is read (ahead of any change waiting there), the loop commands the safe value at its
@@ -40,6 +44,7 @@ import numpy as np
 
 from maglab.errors import MaglabError, ParameterError
 from maglab.rig.recorder import json_clean
+from maglab.rig.shared_ring import telemetry_rows
 from maglab.rig.transport import LOOPBACK
 
 __all__ = ["Change", "ControlServer", "parse_address", "PROTOCOL"]
@@ -128,6 +133,13 @@ class ControlServer(threading.Thread):
         self.pending: list = []  # (client, request, Change) waiting for the loop
         self.built: deque = deque()  # (client, request, Change | None, error) from builders
         self._block_pick: tuple | None = None  # the block stream's columns (_block_columns)
+        # the ring's rows in shared memory before the loop's first row (subscribe "shared")
+        self.shared: dict | None = None
+        self.shared_error = ""
+        try:
+            self.shared = state.ring.share()
+        except (OSError, RuntimeError, AttributeError) as exc:
+            self.shared_error = " ".join(str(exc).split()) or type(exc).__name__
         state.notify = self.wake
 
     def post_event(self, event: dict, *, wait: float = 0.0) -> None:
@@ -194,6 +206,9 @@ class ControlServer(threading.Thread):
         self.wake()
         self.join(timeout=2.0)
         self._wake_w.close()
+        shared = getattr(self.state.ring, "shared", None)
+        if shared is not None:  # a reader that has it keeps it; the rows stay for the run
+            shared.close()
 
     def _drain_wake(self) -> None:
         try:
@@ -297,8 +312,14 @@ class ControlServer(threading.Thread):
                 if dec < 1:
                     raise ParameterError("subscribe: decimation must be >= 1")
                 fmt = req.get("format", "lines")
-                if fmt not in ("lines", "block"):
-                    raise ParameterError(f"subscribe: format {fmt!r}; allowed: lines, block")
+                if fmt not in ("lines", "block", "shared"):
+                    raise ParameterError(f"subscribe: format {fmt!r}; allowed: lines, block, "
+                                         "shared")
+                if fmt == "shared":  # the client reads the ring itself: nothing to do here
+                    reply = self._shared_reply(dec)
+                    c.decimation, c.block_every_ns = 0, 0  # it replaces a stream it had
+                    self._send(c, {**base, **reply})
+                    return
                 every = req.get("every", BLOCK_EVERY)
                 lo, hi = BLOCK_EVERY_RANGE
                 if (isinstance(every, bool) or not isinstance(every, int | float)
@@ -333,6 +354,20 @@ class ControlServer(threading.Thread):
                                      "subscribe, unsubscribe, stop, estop")
         except (MaglabError, ValueError, TypeError, KeyError, OSError) as exc:
             self._send(c, {**base, "ok": False, "error": " ".join(str(exc).split())})
+
+    def _shared_reply(self, decimation: int) -> dict:
+        """``subscribe`` with ``"format": "shared"``: where the ring's rows are and how the
+        telemetry columns are cut from them (``pick``, ``scale``: ``row[pick] * scale``)."""
+        if self.shared is None:
+            raise ParameterError(f"subscribe: format shared is not available here "
+                                 f"({self.shared_error}); use block or lines")
+        if self._block_pick is None:
+            self._block_pick = _block_columns(self.state)
+        pick, scale = self._block_pick
+        return {"ok": True, "format": "shared", "decimation": decimation,
+                "columns": self.state.telemetry_columns(),
+                "ring": {**self.shared, "count": self.state.ring.count,
+                         "pick": pick.tolist(), "scale": scale.tolist()}}
 
     def _build(self, c: _Client, base: dict, op: str, req: dict) -> None:
         """A builder thread on the loop's core (inherited from the server,
@@ -503,12 +538,11 @@ class ControlServer(threading.Thread):
         if self._block_pick is None:
             self._block_pick = _block_columns(self.state)
         pick, scale = self._block_pick
-        kept = rows[rows[:, 0] % c.decimation == 0]
-        if not len(kept):
+        data = telemetry_rows(rows, pick, scale, c.decimation)
+        if not len(data):
             return
-        data = np.ascontiguousarray(kept[:, pick] * scale, dtype="<f8")
         c.out.extend(b'{"op": "telemetry-block", "n": %d, "width": %d, "dropped": %d, '
-                     b'"f64": "%s"}\n' % (len(kept), len(pick), c.dropped,
+                     b'"f64": "%s"}\n' % (len(data), len(pick), c.dropped,
                                           base64.b64encode(data.tobytes())))
 
 

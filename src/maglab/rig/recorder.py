@@ -43,6 +43,23 @@ class SampleRing:
         self.data = np.zeros((capacity, width))
         self.capacity = capacity
         self.count = 0
+        self.shared = None  # the rows in shared memory (share()), else None
+        self._published = None
+
+    def share(self) -> dict:
+        """Keep the rows in shared memory from now on, for a reader in another process (the
+        live page: :mod:`maglab.rig.shared_ring`); returns where a reader finds them. Only
+        before the first row. Raises ``OSError`` when the system has no shared memory files
+        (the ring stays private)."""
+        if self.count:
+            raise RuntimeError("SampleRing.share: only before the first row")
+        if self.shared is None:
+            from maglab.rig.shared_ring import SharedRows
+
+            self.shared = SharedRows(self.capacity, self.data.shape[1])
+            self.data = self.shared.data
+            self._published = self.shared.published
+        return self.shared.descriptor()
 
     def row(self) -> np.ndarray:
         """The next row to fill (a view); call :meth:`commit` once it is filled."""
@@ -50,6 +67,8 @@ class SampleRing:
 
     def commit(self) -> None:
         self.count += 1
+        if self._published is not None:  # the row count for a reader in another process
+            self._published[0] = self.count
 
     def copy_range(self, start: int, stop: int) -> np.ndarray:
         """Rows ``start..stop-1`` (all time indices; must still be in the ring)."""

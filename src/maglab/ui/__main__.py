@@ -36,6 +36,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--port", type=int, default=0)
     parser.add_argument("--label", default="", help="what the run runs, for the runs table")
     args = parser.parse_args(argv)
+    # the page reads the run's ring (maglab.rig.shared_ring): imported before the URL is
+    # printed, that is before the loop starts, not while it runs
+    import maglab.rig.shared_ring  # noqa: F401
     from maglab.ui import RunManager, serve
 
     _end_with_parent()

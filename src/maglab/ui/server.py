@@ -13,16 +13,20 @@ Routes (every one behind the access token when the server listens beyond loopbac
 ========================  =========================================================
 
 The hub (:class:`Hub`) holds two :class:`~maglab.ui.control_client.ControlClient`
-connections to the running loop: one subscribed to its telemetry as blocks (``subscribe``
-with ``format: block``: ``FRAME_RATE`` times a second the new samples at ``decimation``, as
-float64 in base64, cut from the loop's ring with numpy; about one sample per 10 ms by
-default, some 1000 points in the default 10 s window, the chart's width in pixels), and one
-that carries only the page's requests, their replies and the loop's events, so that an
-emergency stop and its trip never queue behind telemetry. Each block is passed on to every
-page as it comes, untouched (the page decodes it into its ring buffers); a page that has
-not taken ``PageOutbox.BACKLOG`` blocks loses the oldest (counted in ``dropped``), so neither
-the loop nor the server ever waits for a browser (:class:`PageOutbox`; events, replies and
-the end are never dropped).
+connections to the running loop: one for the telemetry, and one that carries only the
+page's requests, their replies and the loop's events, so that an emergency stop and its trip
+never queue behind telemetry. The telemetry: the loop's ring of samples is in shared memory
+(``subscribe`` with ``format: shared``, :mod:`maglab.rig.shared_ring`); this process maps it
+read-only and ``FRAME_RATE`` times a second cuts the new samples at ``decimation`` (about one
+per 10 ms by default, some 1000 points in the default 10 s window, the chart's width in
+pixels) into one block of float64 in base64 for the pages, so the loop's process does no
+work at all for the page (``stream``: ``shared``). Where the memory cannot be mapped (another
+user, another PID namespace, a loop process that is not dumpable) the endpoint cuts the same
+blocks itself (``format: block``; ``stream``: ``socket``). Each block goes to every page as
+it is (the page decodes it into its ring buffers); a page that has not taken
+``PageOutbox.BACKLOG`` blocks loses the oldest (counted in ``dropped``), so neither the loop
+nor the server ever waits for a browser (:class:`PageOutbox`; events, replies and the end
+are never dropped).
 
 Each page's requests are carried out concurrently (a redesign that takes seconds does
 not hold up the next request); an ``estop`` is forwarded at once, as it is read. Its reply and
@@ -42,7 +46,9 @@ finite; the loop validates the rest and its one-line refusal is shown on the pag
 from __future__ import annotations
 
 import asyncio
+import base64
 import contextlib
+import functools
 import hmac
 import ipaddress
 import json
@@ -139,6 +145,9 @@ class Hub:
         self.pages: dict[int, PageOutbox] = {}
         self.events: list[dict] = []
         self.samples_seen = 0
+        self.stream = ""  # "shared" (the ring mapped here) or "socket (why)": see the module
+        self._ring: tuple | None = None  # (RingReader, pick, scale, decimation)
+        self._pump: asyncio.Task | None = None
         self._connect_lock = asyncio.Lock()
 
     # ------------------------------------------------------------------ loop side
@@ -147,15 +156,15 @@ class Hub:
         async with self._connect_lock:
             await self._close_clients()
             info = self.manager.get(run_id)
-            commands = ControlClient(info.control, on_message=self._on_loop_event)
+            commands = ControlClient(  # its run's id: an end before attach() returns counts
+                info.control, on_message=functools.partial(self._on_loop_event, run_id))
             client = ControlClient(info.control, on_message=self._on_telemetry)
             try:
                 hello = await commands.connect(timeout=timeout)
                 await client.connect(timeout=timeout)
                 period = float(hello.get("period") or SAMPLE_SPACING)
                 decimation = self.decimation or max(1, round(SAMPLE_SPACING / period))
-                await client.request("subscribe", decimation=decimation, format="block",
-                                     every=1.0 / FRAME_RATE)
+                await self._subscribe(client, decimation)
             except ControlError:
                 await client.close()
                 await commands.close()
@@ -163,9 +172,62 @@ class Hub:
             self.client, self.commands, self.run_id, self.hello = client, commands, run_id, hello
             self.stream_decimation = decimation
             self.events = []
+            if commands.closed.is_set():  # the run ended meanwhile: its last samples now
+                await self._stop_pump(last=True)
+            elif self._ring is not None:
+                self._pump = asyncio.create_task(self._pump_ring())
             await self.broadcast({"type": "hello", "run": info.as_dict(), "hello": hello,
-                                  "decimation": decimation})
+                                  "decimation": decimation, "stream": self.stream})
             return hello
+
+    async def _subscribe(self, client: ControlClient, decimation: int) -> None:
+        """The loop's shared ring when this process may map it, else blocks cut by the
+        endpoint (module docstring)."""
+        from maglab.rig.shared_ring import RingReader  # the rig package: imported when used
+
+        try:
+            reply = await client.request("subscribe", decimation=decimation, format="shared")
+            reader = RingReader.open(reply["ring"])
+        except (ControlError, OSError, ValueError, KeyError, TypeError) as exc:
+            self.stream = f"socket ({' '.join(str(exc).split())})"
+            await client.request("subscribe", decimation=decimation, format="block",
+                                 every=1.0 / FRAME_RATE)
+            return
+        ring = reply["ring"]
+        self._ring = (reader, ring["pick"], ring["scale"], decimation)
+        self.stream = "shared"
+
+    async def _pump_ring(self) -> None:
+        """``FRAME_RATE`` times a second: the ring's new samples to the pages (one block)."""
+        while True:
+            await asyncio.sleep(1.0 / FRAME_RATE)
+            await self._read_ring()
+
+    async def _read_ring(self) -> None:
+        from maglab.rig.shared_ring import telemetry_rows
+
+        if self._ring is None:
+            return
+        reader, pick, scale, decimation = self._ring
+        data = telemetry_rows(reader.poll(), pick, scale, decimation)
+        if len(data):
+            self.samples_seen += len(data)
+            await self.broadcast({"type": "telemetry", "run": self.run_id, "n": len(data),
+                                  "width": len(pick), "dropped": reader.dropped,
+                                  "f64": base64.b64encode(data.tobytes()).decode()})
+
+    async def _stop_pump(self, *, last: bool) -> None:
+        """Stop reading the ring (``last``: after its newest samples, at the run's end)."""
+        if self._pump is not None:
+            self._pump.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await self._pump
+            self._pump = None
+        if self._ring is not None:
+            if last:
+                await self._read_ring()
+            self._ring[0].close()
+            self._ring = None
 
     async def _attach_started(self, info, *, timeout: float = 600.0) -> None:
         """Attach to a run the page started once its endpoint answers; tell the pages when
@@ -187,6 +249,7 @@ class Hub:
                 await asyncio.sleep(0.2)
 
     async def _close_clients(self) -> None:
+        await self._stop_pump(last=False)
         for c in (self.client, self.commands):
             if c is not None:
                 await c.close()
@@ -201,15 +264,16 @@ class Hub:
                                   "width": msg["width"], "dropped": msg.get("dropped", 0),
                                   "f64": msg["f64"]})
 
-    async def _on_loop_event(self, msg: dict) -> None:
+    async def _on_loop_event(self, run_id: str, msg: dict) -> None:
         """The command connection: the loop's events and its end, to every page at once."""
         kind = msg.get("op")
         if kind in ("event", "end"):
             if kind == "event" and msg.get("kind") == "trip":
                 msg = {**msg, "page_server_wall": time.time()}
             self.events.append(msg)
-            if kind == "end" and self.run_id is not None:
-                self.manager.mark_ended(self.run_id, str(msg.get("status", "ended")))
+            if kind == "end":  # the run's last samples first
+                await self._stop_pump(last=True)
+                self.manager.mark_ended(run_id, str(msg.get("status", "ended")))
             await self.broadcast({"type": kind, **{k: v for k, v in msg.items() if k != "op"}})
 
     # ------------------------------------------------------------------ page side
@@ -250,7 +314,7 @@ class Hub:
         return {"run": self.run_id, "hello": self.hello, "runs": self.runs(),
                 "defaults": self.manager.defaults, "launch": self.launch,
                 "events": self.events[-50:], "frame_rate": FRAME_RATE,
-                "decimation": self.stream_decimation}
+                "decimation": self.stream_decimation, "stream": self.stream}
 
 
 class PageOutbox:
