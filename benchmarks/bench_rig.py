@@ -3,7 +3,8 @@ CPU hog on the other core (issue 15, "Speed").
 
     PYTHONPATH=src .venv/bin/python benchmarks/bench_rig.py [--duration 60] [--designs lqi,mpc]
         [--estimator kf] [--engines runtime,c] [--conditions quiet,hog] [--no-peers]
-    PYTHONPATH=src .venv/bin/python benchmarks/bench_rig.py --page [--duration 60]
+    PYTHONPATH=src .venv/bin/python benchmarks/bench_rig.py --page [--duration 10]
+        [--rounds 6] [--engines runtime,c] [--lock /work/notes/bench.lock]
     PYTHONPATH=src .venv/bin/python benchmarks/bench_rig.py --rebuilds 6 [--hogs 2]
 
 For each design (LQI + KF, MPC + KF) and each condition (quiet; a busy-loop process pinned to
@@ -25,11 +26,13 @@ run --engine c``; MPC through OSQP's generated solver) in the same run, and prin
 compute ratio. On a shared virtual machine the hypervisor's steal (whole-core stalls of
 ~100 ms, measured with a bare SCHED_FIFO sleep loop, printed first) dominates the misses.
 
-``--page`` (issue 17, "the loop never waits for the page"): for each design, the same run
-without and then with the live page open: its server (``python -m maglab.ui --attach``, a
-process of its own) and a real headless Chromium (Debian's, driven by Playwright from another
-process) streaming at the page's frame rate; prints the loop's figures for both and what the
-page drew (frames/s, samples received, the chart's draw time).
+``--page`` (issue 17, "the loop never waits for the page"): for each design and engine,
+``--rounds`` interleaved rounds (A B A B ...) of the same run without and with the live page
+open: its server (``python -m maglab.ui --attach``, a process of its own, reading the loop's
+ring from shared memory) and a real headless Chromium (Debian's, driven by Playwright from
+another process) streaming at the page's frame rate; prints each run's misses, wake-up p99
+and compute p99 and what the page drew, then per figure the medians, the round-to-round
+spread and the verdict of an exact permutation test (``benchmarks/bench_ui_loop.py``).
 
 ``--rebuilds N`` (issue 15, the C engine's online changes): ``maglab rig run --engine c`` (PID
 + KF, a process of its own) against the virtual rig process with ``--hogs`` busy processes at
@@ -211,49 +214,17 @@ with browser_page() as page:
 """
 
 
-def page_comparison(plant, designs: list[str], duration: float) -> None:
-    """The loop's figures without and with the live page open and streaming (same run)."""
-    import tempfile
+def page_comparison(plant, designs: list[str], duration: float, *, rounds: int,
+                    engines: list[str], lock: str | None) -> None:
+    """The loop's figures without and with the live page open and streaming: interleaved
+    rounds and a verdict (``benchmarks/bench_ui_loop.py``)."""
+    import bench_ui_loop
 
     if shutil.which("chromium") is None:
         print("--page: Debian's chromium is not installed (apt-get install chromium)")
         return
-    tests = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "tests")
-    folder = tempfile.mkdtemp(prefix="bench-rig-page-")  # the attached run's (no files)
-    for design in designs:
-        r = ours(plant, design, duration)
-        print(f"[page closed] {design}+kf {duration:g} s: {_line(r)}", flush=True)
-        procs: list[subprocess.Popen] = []
-
-        def open_page(state, server, procs=procs):
-            ui = subprocess.Popen([sys.executable, "-m", "maglab.ui", "--attach",
-                                   server.address, "--folder", folder],
-                                  stdout=subprocess.PIPE, text=True)
-            procs.append(ui)
-            url = ui.stdout.readline().strip()
-            browser = subprocess.Popen([sys.executable, "-c", BROWSE, url,
-                                        str(duration + 120), tests],
-                                       stdout=subprocess.PIPE, text=True)
-            procs.append(browser)
-            if browser.stdout.readline().strip() != "ready":
-                raise RuntimeError("--page: the page did not load")
-
-        try:
-            r = ours(plant, design, duration, control="127.0.0.1:0", on_ready=open_page)
-            seen = json.loads(procs[1].stdout.readline() or "{}") if len(procs) > 1 else {}
-        finally:
-            for proc in reversed(procs):
-                proc.terminate()
-                proc.wait(20)
-        draw = seen.get("draw") or {}
-        ran = max((r["samples"] + r["misses"]) * 1e-3, 1e-3)  # [s] at 1 ms (a trip ends it)
-        print(f"[page open]   {design}+kf {duration:g} s: {_line(r)}; the page drew "
-              f"{seen.get('frames', 0) / ran:.1f} frames/s, received "
-              f"{seen.get('samples', 0)} samples, chart draw mean "
-              f"{draw.get('totalMs', 0) / max(draw.get('n', 0), 1):.0f} ms, max "
-              f"{draw.get('maxMs', 0):.0f} ms", flush=True)
-    shutil.rmtree(folder, ignore_errors=True)
-
+    bench_ui_loop.run_all(plant, conditions=["closed", "page"], duration=duration,
+                          n_rounds=rounds, designs=designs, engines=engines, lock=lock)
 
 
 def rebuilds(n_changes: int, hogs: int) -> None:
@@ -349,6 +320,8 @@ def main() -> None:
     ap.add_argument("--hogs", type=int, default=2)
     ap.add_argument("--page", action="store_true",
                     help="the loop without and with the live page open in headless Chromium")
+    ap.add_argument("--rounds", type=int, default=6, help="--page: interleaved rounds")
+    ap.add_argument("--lock", default=None, help="--page: flock this file for each round")
     args = ap.parse_args()
     plant = get_plant("inteco-rig")
     print(f"stall probe (bare SCHED_FIFO loop, 5 s): {stall_probe()}")
@@ -356,7 +329,8 @@ def main() -> None:
         rebuilds(args.rebuilds, args.hogs)
         return
     if args.page:
-        page_comparison(plant, args.designs.split(","), args.duration)
+        page_comparison(plant, args.designs.split(","), args.duration, rounds=args.rounds,
+                        engines=args.engines.split(","), lock=args.lock)
         print(f"stall probe (bare SCHED_FIFO loop, 5 s): {stall_probe()}")
         return
     for hog in [c == "hog" for c in args.conditions.split(",")]:

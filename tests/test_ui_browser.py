@@ -75,6 +75,10 @@ def test_scope_tuning_refusal_screenshot_and_emergency_stop(ui, tmp_path):
         page.wait_for_function("window.maglab.samples > 200 && window.maglab.frames > 5",
                                timeout=180_000)
         first = page.evaluate(DRAWN)
+        # the page's server reads the run's ring from shared memory (the loop's process
+        # cuts nothing for it)
+        state = page.evaluate("fetch('/api/state').then((r) => r.json())")
+        assert state["stream"] == "shared", state["stream"]
         page.wait_for_function(f"window.maglab.frames > {first['frames'] + 10} && "
                                f"window.maglab.samples > {first['samples'] + 100}",
                                timeout=30_000)
