@@ -33,7 +33,8 @@ relabellings with ``|d'| >= |d|``; "unchanged within noise" when ``p >= 0.05``, 
 ``|d'|``) and a bootstrap 95 % interval of ``d`` (10 000 resamplings of the rounds, seed 0).
 
 ``--lock FILE``: take ``flock`` on FILE for each round (the machine's benchmarks share it)
-and release it between rounds, so a long series never holds it for minutes.
+and release it between rounds, so a long series never holds it for minutes (not inside a
+``flock FILE`` command on the same file: that would wait for itself).
 """
 
 from __future__ import annotations
@@ -256,8 +257,9 @@ def main() -> None:
 
 
 def run_all(plant, *, conditions, duration, n_rounds, designs, engines, lock) -> None:
-    print(f"load average {os.getloadavg()[0]:.2f}; stall probe {bench_rig.stall_probe()}",
-          flush=True)
+    with _locked(lock):
+        print(f"load average {os.getloadavg()[0]:.2f}; stall probe {bench_rig.stall_probe()}",
+              flush=True)
     for design in designs:
         for engine in engines:
             rounds(plant, conditions=conditions, duration=duration, n_rounds=n_rounds,

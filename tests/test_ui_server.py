@@ -282,3 +282,58 @@ def test_page_outbox_keeps_control_messages_and_drops_the_oldest_blocks():
     assert out[0] == "trip"  # control messages first, never dropped
     assert out[1:] == [f"block {i}" for i in range(5, PageOutbox.BACKLOG + 5)]
     assert box.dropped == 5
+
+
+@pytest.mark.parametrize("route", ["shared", "socket"])
+def test_hub_streams_the_ring_to_a_page_shared_or_through_the_endpoint(tmp_path, route):
+    """The page's server takes the loop's samples from the shared ring (``stream: shared``)
+    or, where it cannot map it, from the endpoint's blocks (``stream: socket (why)``); the
+    page gets the same decimated rows either way, then the end."""
+    import base64
+
+    import numpy as np
+
+    from maglab.rig.control import ControlServer
+    from maglab.ui.server import Hub, PageOutbox
+
+    state = _loop_state()
+    state.info.as_dict, state.info.signals = (lambda: {"name": "no rig"}), []  # for hello
+    state.stepper.controller = None
+    server = ControlServer("127.0.0.1", 0, state)
+    if route == "socket":  # as where the loop's process has no shared memory
+        server.shared, server.shared_error = None, "no memfd here"
+    server.start()
+    manager = RunManager(tmp_path)
+    info = manager.attach(server.address, tmp_path)
+
+    async def watch():
+        hub = Hub(manager, decimation=5, launch=False)
+        box = PageOutbox()
+        hub.pages[1] = box
+        await hub.attach(info.run_id, timeout=10)
+        assert hub.stream.startswith(route)
+        for k in range(200):
+            row = state.ring.row()
+            row[:] = k
+            state.ring.commit()
+        rows, ended = [], False
+        while not ended:
+            for text in await asyncio.wait_for(box.take(), 10):
+                frame = json.loads(text)
+                if frame["type"] == "telemetry":
+                    data = np.frombuffer(base64.b64decode(frame["f64"]), "<f8")
+                    rows.extend(data.reshape(frame["n"], frame["width"])[:, 0].tolist())
+                if frame["type"] == "end":
+                    ended = True
+            if len(rows) >= 40 and not state.finished:
+                state.status, state.finished = "ok", True
+                await asyncio.to_thread(server.close)
+        await hub._close_clients()
+        return rows
+
+    try:
+        rows = asyncio.run(watch())
+    finally:
+        server.close()
+    assert rows == list(range(0, 200, 5))
+    assert manager.get(info.run_id).status == "ok"
