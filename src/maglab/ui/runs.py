@@ -98,6 +98,8 @@ class RunManager:
                          **(defaults or {})}
         self._check(self.defaults)
         self.python = python or sys.executable
+        # the cores a run may use (the page's server leaves the loop's: the run gets them all)
+        self.cpus = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else set()
         self.runs: dict[str, RunInfo] = {}
         self._lock = threading.Lock()
         self._count = 0
@@ -165,6 +167,9 @@ class RunManager:
         cmd = self.command(merged, folder, control)
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                 text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+        if self.cpus:  # before its imports are done, long before its loop picks a core
+            with contextlib.suppress(OSError):
+                os.sched_setaffinity(proc.pid, self.cpus)
         info = RunInfo(run_id=run_id, folder=folder, control=control, settings=merged,
                        process=proc)
         with self._lock:

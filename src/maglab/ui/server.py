@@ -53,6 +53,7 @@ import hmac
 import ipaddress
 import json
 import math
+import os
 import secrets
 import socket
 import time
@@ -512,14 +513,36 @@ def bind_socket(host: str, port: int) -> socket.socket:
     return sock
 
 
+def leave_the_loops_core() -> set[int]:
+    """Run this process on the cores the loop does not take (the last one allowed, as
+    :func:`maglab.rig.realtime.loop_cpu`), when there are others: the page's work (the
+    server, the ring's copies, the websockets) never competes there with the loop and the
+    rig's I/O. Returns the cores it had before (a run it starts gets them back)."""
+    try:
+        allowed = os.sched_getaffinity(0)
+    except (AttributeError, OSError):
+        return set()
+    if len(allowed) > 1:  # every thread it has (numpy's, the parent watch), later ones inherit
+        try:
+            threads = [int(t) for t in os.listdir("/proc/self/task")]
+        except OSError:
+            threads = [0]
+        for tid in threads:
+            with contextlib.suppress(OSError):
+                os.sched_setaffinity(tid, allowed - {max(allowed)})
+    return set(allowed)
+
+
 def serve(manager: RunManager, *, host: str = "127.0.0.1", port: int = 0,
           launch: bool = True, attach_run: str | None = None, decimation: int | None = None,
           announce=print) -> None:
     """Serve the page until interrupted; ``announce`` gets the page's URL first of all.
 
-    Beyond loopback a random access token is required (printed in the URL)."""
+    Beyond loopback a random access token is required (printed in the URL). The server
+    leaves the loop's core (:func:`leave_the_loops_core`)."""
     import uvicorn
 
+    leave_the_loops_core()  # the runs it starts get every core back (RunManager.start)
     token = None if is_loopback(host) else secrets.token_urlsafe(18)
     sock = bind_socket(host, port)
     actual = sock.getsockname()[1]
