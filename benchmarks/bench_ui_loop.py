@@ -30,7 +30,8 @@ the pooled rounds into two groups of the same sizes (an exact permutation test: 
 between two groups of rounds of the same kind, A against A). ``p`` = the share of
 relabellings with ``|d'| >= |d|``; "unchanged within noise" when ``p >= 0.05``, "worse" or
 "better" otherwise, with the size a change must have to be seen (the 95th percentile of
-``|d'|``) and a bootstrap 95 % interval of ``d`` (10 000 resamplings of the rounds, seed 0).
+``|d'|``), a bootstrap 95 % interval of ``d`` (10 000 resamplings of the rounds, seed 0) and
+the A-vs-A spread: ``|d|`` between the two halves of the reference's rounds, every split.
 
 ``--lock FILE``: take ``flock`` on FILE for each round (the machine's benchmarks share it)
 and release it between rounds, so a long series never holds it for minutes (not inside a
@@ -162,8 +163,13 @@ def verdict(reference: list[float], other: list[float], *, seed: int = 0) -> dic
             - np.median(rng.choice(a, (10_000, len(a))), axis=1))
     lo, hi = np.percentile(boot, [2.5, 97.5])
     word = ("unchanged within noise" if p >= ALPHA else "worse" if d > 0 else "better")
+    # A against A: the reference's rounds split into two halves every way
+    half = len(a) // 2
+    aa = [abs(np.median(a[list(pick)]) - np.median(np.delete(a, list(pick))))
+          for pick in itertools.combinations(range(len(a)), half)] if half else [np.nan]
     return {"d": d, "p": p, "band95": float(np.percentile(diffs, 95)), "ci95": (float(lo),
-            float(hi)), "verdict": word, "relabellings": len(diffs)}
+            float(hi)), "verdict": word, "relabellings": len(diffs),
+            "aa95": float(np.percentile(aa, 95)), "aa_max": float(np.max(aa))}
 
 
 @contextlib.contextmanager
@@ -213,7 +219,8 @@ def summarize(results: dict[str, list[dict]], *, label: str) -> None:
     print(f"[{label}] verdict criterion: d = median over the {n} rounds of the condition minus "
           f"that of {ref!r}; exact permutation test of the round labels (the spread between "
           f"two groups of rounds of the same kind); 'unchanged within noise' when p >= "
-          f"{ALPHA:g}; band95: the |d| a change must exceed to be seen; ci95: bootstrap",
+          f"{ALPHA:g}; band95: the |d| a change must exceed to be seen; ci95: bootstrap; "
+          f"A-vs-A: |d| between two halves of the {ref!r} rounds, every split",
           flush=True)
     for condition in conditions:
         tripped = [i + 1 for i, r in enumerate(results[condition]) if r["status"] != "ok"]
@@ -229,7 +236,8 @@ def summarize(results: dict[str, list[dict]], *, label: str) -> None:
             v = verdict(base, vals)
             print(f"[{label}]   {condition:10s} median {np.nanmedian(vals):.3f} {unit} (rounds "
                   f"{np.nanmin(vals):.3f}..{np.nanmax(vals):.3f}); d {v['d']:+.3f} {unit}, ci95 "
-                  f"{v['ci95'][0]:+.3f}..{v['ci95'][1]:+.3f}, band95 {v['band95']:.3f}, p "
+                  f"{v['ci95'][0]:+.3f}..{v['ci95'][1]:+.3f}, band95 {v['band95']:.3f}, "
+                  f"A-vs-A |d| 95 % {v['aa95']:.3f} (max {v['aa_max']:.3f}), p "
                   f"{v['p']:.3f} ({v['relabellings']} relabellings): {v['verdict']}",
                   flush=True)
     print(json.dumps({"label": label, "runs": results}), flush=True)
