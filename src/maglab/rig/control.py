@@ -117,6 +117,13 @@ class ControlServer(threading.Thread):
         self.lsock.setblocking(False)
         host_, port_ = self.lsock.getsockname()[:2]
         self.address = f"{host_}:{port_}"
+        # the ring's rows in shared memory before the loop's first row (subscribe "shared")
+        self.shared: dict | None = None
+        self.shared_error = ""
+        try:
+            self.shared = state.ring.share()
+        except (OSError, RuntimeError, AttributeError) as exc:
+            self.shared_error = " ".join(str(exc).split()) or type(exc).__name__
         self.sel = selectors.DefaultSelector()
         self.sel.register(self.lsock, selectors.EVENT_READ)
         # the loop (and the builder) wake the selector through this pair: no polling delay
@@ -133,13 +140,6 @@ class ControlServer(threading.Thread):
         self.pending: list = []  # (client, request, Change) waiting for the loop
         self.built: deque = deque()  # (client, request, Change | None, error) from builders
         self._block_pick: tuple | None = None  # the block stream's columns (_block_columns)
-        # the ring's rows in shared memory before the loop's first row (subscribe "shared")
-        self.shared: dict | None = None
-        self.shared_error = ""
-        try:
-            self.shared = state.ring.share()
-        except (OSError, RuntimeError, AttributeError) as exc:
-            self.shared_error = " ".join(str(exc).split()) or type(exc).__name__
         state.notify = self.wake
 
     def post_event(self, event: dict, *, wait: float = 0.0) -> None:
@@ -200,15 +200,15 @@ class ControlServer(threading.Thread):
             self._drop(c)
         self.lsock.close()
         self._wake_r.close()
+        shared = getattr(self.state.ring, "shared", None)
+        if shared is not None:  # a reader that has it keeps it; the rows stay for the run
+            shared.close()
 
     def close(self) -> None:
         self._halt.set()
         self.wake()
         self.join(timeout=2.0)
         self._wake_w.close()
-        shared = getattr(self.state.ring, "shared", None)
-        if shared is not None:  # a reader that has it keeps it; the rows stay for the run
-            shared.close()
 
     def _drain_wake(self) -> None:
         try:
