@@ -355,20 +355,6 @@ class ControlServer(threading.Thread):
         except (MaglabError, ValueError, TypeError, KeyError, OSError) as exc:
             self._send(c, {**base, "ok": False, "error": " ".join(str(exc).split())})
 
-    def _shared_reply(self, decimation: int) -> dict:
-        """``subscribe`` with ``"format": "shared"``: where the ring's rows are and how the
-        telemetry columns are cut from them (``pick``, ``scale``: ``row[pick] * scale``)."""
-        if self.shared is None:
-            raise ParameterError(f"subscribe: format shared is not available here "
-                                 f"({self.shared_error}); use block or lines")
-        if self._block_pick is None:
-            self._block_pick = _block_columns(self.state)
-        pick, scale = self._block_pick
-        return {"ok": True, "format": "shared", "decimation": decimation,
-                "columns": self.state.telemetry_columns(),
-                "ring": {**self.shared, "count": self.state.ring.count,
-                         "pick": pick.tolist(), "scale": scale.tolist()}}
-
     def _build(self, c: _Client, base: dict, op: str, req: dict) -> None:
         """A builder thread on the loop's core (inherited from the server,
         :func:`maglab.rig.realtime.join_the_loops_cpu`: a stall of another core cannot stop
@@ -545,6 +531,20 @@ class ControlServer(threading.Thread):
                      b'"f64": "%s"}\n' % (len(data), len(pick), c.dropped,
                                           base64.b64encode(data.tobytes())))
 
+
+    def _shared_reply(self, decimation: int) -> dict:
+        """``subscribe`` with ``"format": "shared"``: where the ring's rows are and how the
+        telemetry columns are cut from them (``pick``, ``scale``: ``row[pick] * scale``)."""
+        if self.shared is None:
+            raise ParameterError(f"subscribe: format shared is not available here "
+                                 f"({self.shared_error}); use block or lines")
+        if self._block_pick is None:
+            self._block_pick = _block_columns(self.state)
+        pick, scale = self._block_pick
+        return {"ok": True, "format": "shared", "decimation": decimation,
+                "columns": self.state.telemetry_columns(),
+                "ring": {**self.shared, "count": self.state.ring.count,
+                         "pick": pick.tolist(), "scale": scale.tolist()}}
 
 def _block_columns(state) -> tuple[np.ndarray, np.ndarray]:
     """Ring columns and scales of the telemetry columns (``state.telemetry_columns()``):
