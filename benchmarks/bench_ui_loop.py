@@ -15,7 +15,11 @@ condition once, back to back, so a drift of the machine's load hits them alike):
   process), the route the page took before the shared ring,
 * ``page``: the page open and streaming: its server (``python -m maglab.ui --attach``, a
   process of its own, reading the loop's ring from shared memory) and a real headless
-  Chromium (Debian's, Playwright) showing the page at its frame rate.
+  Chromium (Debian's, Playwright) showing the page at its frame rate; the page's server
+  leaves the loop's core by itself, the browser runs wherever the OS puts it (a user's),
+* ``page-off-core``: the same with the browser kept off the loop's core too (where the
+  virtual rig process runs at the ordinary policy: a browser there takes its time, not the
+  loop's).
 
 Printed per run: misses, the wake-up p99 over the run and the median of its one-second p99s,
 the compute p99, and for ``page`` what the page drew (frames/s, samples) and its stream route
@@ -60,7 +64,7 @@ import bench_rig  # noqa: E402  (the run, the browser script)
 from maglab.plants import get_plant  # noqa: E402
 
 TESTS = str(Path(__file__).resolve().parent.parent / "tests")
-CONDITIONS = ("closed", "endpoint", "subscriber", "page")
+CONDITIONS = ("closed", "endpoint", "subscriber", "page", "page-off-core")
 #: The figures compared (key, label, unit); lower is better for each.
 FIGURES = (("miss_pct", "misses", "%"), ("wake_p99", "wake-up p99", "us"),
            ("wake_p99_1s", "wake-up p99 of 1 s (median)", "us"),
@@ -92,7 +96,7 @@ def one_run(plant, condition: str, duration: float, *, design: str = "lqi",
                                  stdout=subprocess.PIPE, text=True)
             procs.append(p)
             p.stdout.readline()
-        elif condition == "page":
+        elif condition in ("page", "page-off-core"):
             ui = subprocess.Popen([sys.executable, "-m", "maglab.ui", "--attach",
                                    server.address, "--folder", folder],
                                   stdout=subprocess.PIPE, text=True)
@@ -101,16 +105,19 @@ def one_run(plant, condition: str, duration: float, *, design: str = "lqi",
             browser = subprocess.Popen([sys.executable, "-c", bench_rig.BROWSE, page["url"],
                                         str(duration + 120), TESTS],
                                        stdout=subprocess.PIPE, text=True)
+            cpus = os.sched_getaffinity(0)
+            if condition == "page-off-core" and len(cpus) > 1:  # Chromium inherits it
+                os.sched_setaffinity(browser.pid, cpus - {bench_rig._loop_cpu()})
             procs.append(browser)
             if browser.stdout.readline().strip() != "ready":
                 raise RuntimeError("the page did not load")
 
     options = {} if condition == "closed" else {"control": "127.0.0.1:0"}
-    if condition in ("subscriber", "page"):
+    if condition != "closed" and condition != "endpoint":
         options["on_ready"] = on_ready
     try:
         r = bench_rig.ours(plant, design, duration, out=folder, engine=engine, **options)
-        if condition == "page":  # what the page drew, and how its server read the ring
+        if condition.startswith("page"):  # what the page drew, how its server read the ring
             page.update(json.loads(procs[1].stdout.readline() or "{}"))
             with urllib.request.urlopen(page["url"] + "api/state", timeout=10) as res:
                 page["stream"] = json.loads(res.read()).get("stream")
@@ -131,7 +138,7 @@ def one_run(plant, condition: str, duration: float, *, design: str = "lqi",
            "compute_p99": r["compute"]["p99"], "trip": r["trip"],
            # the longest run of deadlines skipped [ms at 1 kHz]: a stall of the machine
            "longest_skip": int(np.diff(k).max() - 1) if len(k) > 1 else 0}
-    if condition == "page":
+    if condition.startswith("page"):
         ran = max((r["samples"] + r["misses"]) * 1e-3, 1e-3)
         out["page"] = {"stream": page.get("stream"), "samples": page.get("samples", 0),
                        "frames_per_s": page.get("frames", 0) / ran}
