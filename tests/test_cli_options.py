@@ -179,3 +179,15 @@ def test_rig_run_takes_the_family_reference_by_default(capsys, tmp_path, preset)
     sidecar = json.loads((tmp_path / "run" / "lqi-kf.json").read_text())
     assert sidecar["design"]["reference"] == default_reference(get_plant(preset))
     assert code == 0 and data["status"] == "ok", (data["trip"], err)
+
+
+@pytest.mark.parametrize("command", PLANT_COMMANDS)
+def test_a_bad_model_or_coils_value_names_the_option(capsys, command):
+    """`--model xyz` / `--coils 3`: one line naming the option and its values, before
+    anything runs (it was `IntecoPlant.model must be ...`, or nothing until a plant was made)."""
+    for option, bad, values in (("--model", "xyz", "reduced or full"),
+                                ("--coils", "3", "single or double")):
+        code = main([*command.split(), option, bad])
+        err = capsys.readouterr().err.strip()
+        assert code == 2 and len(err.splitlines()) == 1, (command, err)
+        assert f"'{option}'" in err and values in err, (command, err)

@@ -31,9 +31,21 @@ PlantOption = Annotated[str | None, typer.Option(
 #: A preset file (``maglab identify ... --out``) instead of a preset name.
 PlantFileOption = Annotated[str | None, typer.Option(
     "--plant-file", help="A preset file (maglab identify --out) instead of a preset.")]
-#: Inteco plant options (refused with a clear error by plants without them).
-ModelOption = Annotated[str | None, typer.Option("--model", help="inteco: reduced or full.")]
-CoilsOption = Annotated[str | None, typer.Option("--coils", help="inteco: single or double.")]
+def _one_of(*values: str):
+    """A typer callback: the option's value must be one of ``values`` (or not given)."""
+    def check(value: str | None) -> str | None:
+        if value is not None and value not in values:
+            raise typer.BadParameter(f"must be {' or '.join(values)}, got {value!r}")
+        return value
+    return check
+
+
+#: Inteco plant options (refused with a clear error by plants without them); their values
+#: are those of ``maglab.plants.inteco.IntecoPlant``'s ``model`` and ``coils``.
+ModelOption = Annotated[str | None, typer.Option(
+    "--model", help="inteco: reduced or full.", callback=_one_of("reduced", "full"))]
+CoilsOption = Annotated[str | None, typer.Option(
+    "--coils", help="inteco: single or double.", callback=_one_of("single", "double"))]
 
 #: The options every command that takes a plant accepts (checked by tests/test_cli_options.py).
 PLANT_OPTIONS = ("--json", "--plant-file", "--model", "--coils")
