@@ -15,7 +15,7 @@ from pathlib import Path
 __all__ = ["configure"]
 
 _MODULES = ("vecmath.py", "smallmat.py", "sim/integrate.py", "sim/compiled_loop.py",
-            "sim/kernel_inputs.py", "sim/batch.py", "estimation/_compiled.py")
+            "sim/one_lane.py", "sim/kernel_inputs.py", "sim/batch.py", "estimation/_compiled.py")
 #: plus every module of the plants layer itself (the family kernels, their parameter vectors
 #: and the registry that names them), not its sub-packages
 _GLOBS = ("plants/*.py",)

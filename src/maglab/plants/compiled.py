@@ -193,7 +193,7 @@ def rk4_lanes(kind, TH, X, U, iv, dv, k, h, k1, k2, k3, k4, tmp):
             X[i, j] += (h / 6.0) * (k1[i, j] + 2.0 * k2[i, j] + 2.0 * k3[i, j] + k4[i, j])
 
 
-@njit(nogil=True, error_model="numpy")
+@njit(nogil=True, error_model="numpy", forceinline=True)  # LLVM inlines it (its callers' loops)
 def rk4_state(kind, th, x, u, iv, dv, h):
     """One classical RK4 step of length ``h`` of the state tuple ``x`` (the kind's
     :func:`~maglab.plants.kernel_api.state_tuple`) with the input tuple ``u`` held and

@@ -138,7 +138,7 @@ def _lanes_rhs(kind, TH, X, U, K):
     return impl
 
 
-@overload(kernel_api.state_rhs, jit_options={"error_model": "numpy", "nogil": True})
+@overload(kernel_api.state_rhs, jit_options=kernel_api.STATE_RHS_OPTIONS)
 def _state_rhs(kind, th, x, u):
     if not kernel_api.is_kind(kind, IntecoKind):
         return None

@@ -37,9 +37,16 @@ from numba.extending import overload
 
 from maglab.plants.state_tuples import generated, load
 
-__all__ = ["state_rhs", "theta_tuple", "state_tuple", "input_tuple", "lanes_rhs",
-           "lane_jacobian", "is_kind", "register_rhs", "register_tuples", "column",
+__all__ = ["STATE_RHS_OPTIONS", "state_rhs", "theta_tuple", "state_tuple", "input_tuple",
+           "lanes_rhs", "lane_jacobian", "is_kind", "register_rhs", "register_tuples", "column",
            "store_column"]
+
+
+#: numba options of every family's ``state_rhs``: LLVM inlines it into its callers
+#: (``forceinline``; by its own size it would stay a call, four per RK4 step, each passing
+#: the tuples through memory: the single run's loop took 1.3x longer) without numba's own
+#: inlining (which re-types the caller).
+STATE_RHS_OPTIONS = {"error_model": "numpy", "nogil": True, "forceinline": True}
 
 
 def state_rhs(kind, th, x, u):  # pragma: no cover - compiled code only
@@ -115,7 +122,7 @@ def register_rhs(kind_class, f, *, theta_size: int, states: int, inputs: int) ->
     th_col, x_col, u_col = column(theta_size), column(states), column(inputs)
     store = store_column(states)
 
-    @overload(state_rhs, jit_options={"error_model": "numpy", "nogil": True})
+    @overload(state_rhs, jit_options=STATE_RHS_OPTIONS)
     def _state(kind, th, x, u):
         if not is_kind(kind, kind_class):
             return None

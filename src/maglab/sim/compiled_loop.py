@@ -227,7 +227,6 @@ def run_lanes(mode, kind, inputs):
     nw = w0.size
     nc = xc0.size
     steps = ref.size
-    E = ev_t.shape[1]
     noisy = noise.shape[1] > 0
     rec_x = X.shape[1] > 0
     rec_y = Y.shape[1] > 0
@@ -465,35 +464,44 @@ def run_lanes(mode, kind, inputs):
         for j in range(L):
             if not alive[j]:
                 continue
-            stop = False
             finite = True
             for i in range(n):
                 if not np.isfinite(xnext[i, j]):
                     finite = False
-            if not finite:
-                if n_ev[j] < E:
-                    ev_t[j, n_ev[j]] = t + Ts
-                    ev_code[j, n_ev[j]] = 9
-                    n_ev[j] += 1
-                status[j] = 1
-                stop = True
-            else:
-                c = clamp[j]
-                if c != contact[j]:
-                    if contact[j] != 0 and n_ev[j] < E:
-                        ev_t[j, n_ev[j]] = t + Ts
-                        ev_code[j, n_ev[j]] = 2 * contact[j]  # -2 release coil, +2 floor
-                        n_ev[j] += 1
-                    if c != 0:
-                        if n_ev[j] < E:
-                            ev_t[j, n_ev[j]] = t + Ts
-                            ev_code[j, n_ev[j]] = c  # -1 contact coil, +1 contact floor
-                            n_ev[j] += 1
-                        since[j] = k + 1
-                    contact[j] = c
-                if contact[j] != 0 and stop_on_loss and (k + 1 - since[j]) >= loss_steps:
-                    stop = True
-            if stop:
+            if lane_events(j, finite, clamp[j], k, t + Ts, ev_t, ev_code, n_ev, status,
+                           contact, since, stop_on_loss, loss_steps):
                 k_end[j] = k + 1
                 alive[j] = False
                 n_alive -= 1
+
+
+@njit(error_model="numpy")
+def lane_events(j, finite, c, k, t_next, ev_t, ev_code, n_ev, status, contact, since,
+                stop_on_loss, loss_steps):
+    """The events of lane ``j`` after sample ``k`` (ending at ``t_next``): a non-finite state
+    (``finite`` false: "diverged", status 1), a release and/or a contact (``c``: the contact
+    flag after the sample's last RK4 step against ``contact[j]`` before it); ``ev_t``,
+    ``ev_code`` ``(L, E)`` and ``n_ev`` ``(L,)`` record them (at most ``E``), ``since[j]`` is
+    the sample the current contact began. Returns whether the lane stops: diverged, or
+    ``stop_on_loss`` and in contact for ``loss_steps`` samples."""
+    E = ev_t.shape[1]
+    if not finite:
+        if n_ev[j] < E:
+            ev_t[j, n_ev[j]] = t_next
+            ev_code[j, n_ev[j]] = 9
+            n_ev[j] += 1
+        status[j] = 1
+        return True
+    if c != contact[j]:
+        if contact[j] != 0 and n_ev[j] < E:
+            ev_t[j, n_ev[j]] = t_next
+            ev_code[j, n_ev[j]] = 2 * contact[j]  # -2 release coil, +2 floor
+            n_ev[j] += 1
+        if c != 0:
+            if n_ev[j] < E:
+                ev_t[j, n_ev[j]] = t_next
+                ev_code[j, n_ev[j]] = c  # -1 contact coil, +1 contact floor
+                n_ev[j] += 1
+            since[j] = k + 1
+        contact[j] = c
+    return contact[j] != 0 and stop_on_loss and (k + 1 - since[j]) >= loss_steps

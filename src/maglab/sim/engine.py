@@ -24,7 +24,7 @@ from maglab.errors import ParameterError
 from maglab.linear import equilibrium
 from maglab.linear.checks import check_plant
 from maglab.linear.forms import EstimatorForm
-from maglab.plants.compiled import ONE_LANE, kernel_spec
+from maglab.plants.compiled import kernel_spec
 from maglab.plants.registry import find_family
 from maglab.sim.actuators import Actuator, Disturbance, default_actuator
 from maglab.sim.integrate import (
@@ -528,6 +528,8 @@ def _checked_plan(plant, loop, idx, cform, eform):
 
 _PLANS: dict = {}
 _SELECTIONS: dict = {}
+#: The generator handed to the compiled loop of a run without noise (never drawn from).
+_NO_DRAWS = np.random.default_rng(0)
 
 
 def _compiled_ready(plant, loop):
@@ -536,32 +538,32 @@ def _compiled_ready(plant, loop):
 
 
 def _run_compiled(setup: RunSetup, ready):
-    """One run in the compiled loop's single-lane specialisation; returns the record and the
-    kernel's own time [s] (``Trajectory.info["kernel_time"]``)."""
-    from maglab.sim.compiled_loop import EVENT_CODES, run_lanes, standard_normals
+    """One run in the single run's compiled loop (:func:`maglab.sim.one_lane.run_one`: the
+    noise drawn in it from ``setup.rng``); returns the record and the kernel's own time [s]
+    (``Trajectory.info["kernel_time"]``)."""
+    from maglab.sim.compiled_loop import EVENT_CODES
     from maglab.sim.kernel_inputs import kernel_inputs
+    from maglab.sim.one_lane import run_one
 
     plant, loop = setup.plant, setup.loop
     ctrl, est = loop.controller, loop.estimator
     ctrl.reset()
     if est is not None:
         est.reset(setup.est_x0.copy())
-    steps, p = setup.refs.size, plant_facts(plant).p
+    steps = setup.refs.size
     kind, theta = kernel_spec(plant)
     inputs = kernel_inputs(
         plant, loop, ready, runs=1, refs=setup.refs, dv=setup.dvs[None, :], du=setup.dus,
         Ts=setup.Ts, substeps=setup.substeps, stop_on_loss=setup.stop_on_loss,
         loss_steps=setup.loss_steps, x0=setup.x0, est_x0=setup.est_x0, u_init=setup.u_init,
         theta=theta, lo=setup.lo, hi=setup.hi, record_states=True, record_measurements=True,
+        record_positions=False,  # the states hold them
         events=2 * steps + 1)  # at most two events per sample (a release and a contact)
-    if np.any(inputs.sensors.noise_std > 0):
-        if setup.rng is None:
-            raise ParameterError("sensor noise needs an rng (numpy.random.default_rng(seed))")
-        noise = np.empty((1, steps, p))
-        standard_normals(setup.rng, noise)
-        inputs = inputs._replace(run=inputs.run._replace(noise=noise))
+    noisy = bool(np.any(inputs.sensors.noise_std > 0))
+    if noisy and setup.rng is None:
+        raise ParameterError("sensor noise needs an rng (numpy.random.default_rng(seed))")
     t0 = _time.perf_counter()
-    run_lanes(ONE_LANE, kind, inputs)
+    run_one(kind, inputs, setup.rng if noisy else _NO_DRAWS, noisy)
     kernel_time = _time.perf_counter() - t0
     out = inputs.out
     k = int(out.k_end[0])

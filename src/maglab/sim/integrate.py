@@ -84,7 +84,7 @@ def rk4_sample(f, x, u, dv, Ts, substeps, ip, iv, lo, hi):
     return x, contact
 
 
-@njit(nogil=True, error_model="numpy")
+@njit(nogil=True, error_model="numpy", forceinline=True)  # LLVM inlines it (the loops' step)
 def rk4_contact(kind, th, x, u, iv, dv, h, substeps, ip, lo, hi):
     """``substeps`` RK4 steps of length ``h`` (:func:`maglab.plants.compiled.rk4_state`) of
     the state tuple ``x`` with the input tuple ``u`` held and ``dv`` added to the derivative

@@ -192,11 +192,15 @@ def _sensor_inputs(plant, loop, out_idx) -> SensorInputs:
 
 
 def loop_outputs(runs: int, steps: int, *, n: int, m: int, p: int, record_states: bool,
-                 record_measurements: bool, has_estimator: bool, events: int) -> LoopOutputs:
+                 record_measurements: bool, has_estimator: bool, events: int,
+                 record_positions: bool = True) -> LoopOutputs:
     """The output records of ``runs`` lanes of ``steps`` samples (``simulate_batch`` without
-    traces allocates them per chunk: its memory is bounded by the chunk, not the batch)."""
+    traces allocates them per chunk: its memory is bounded by the chunk, not the batch);
+    ``record_positions=False``: ``P`` has no samples (the single run's loop keeps the
+    states, which hold them)."""
     rec_y = steps if record_measurements else 0
-    return LoopOutputs(np.empty((runs, steps)), np.empty((runs, steps, m)),
+    return LoopOutputs(np.empty((runs, steps if record_positions else 0)),
+                       np.empty((runs, steps, m)),
                        np.empty((runs, steps if record_states else 0, n)),
                        np.empty((runs, rec_y, p)),
                        np.empty((runs, rec_y if has_estimator else 0, n)),
@@ -207,7 +211,8 @@ def loop_outputs(runs: int, steps: int, *, n: int, m: int, p: int, record_states
 def kernel_inputs(plant, loop, ready, *, runs: int, refs, dv, du, Ts: float, substeps: int,
                   stop_on_loss: bool, loss_steps: int, x0, est_x0, u_init, theta, lo: float,
                   hi: float, record_states: bool, record_measurements: bool,
-                  events: int, output_runs: int | None = None) -> KernelInputs:
+                  events: int, output_runs: int | None = None,
+                  record_positions: bool = True) -> KernelInputs:
     """The records of ``runs`` lanes of the loop ``loop`` around ``plant``.
 
     ``ready`` is :func:`maglab.sim.engine.compiled_ready`'s ``(out_idx, cform, eform, source,
@@ -218,7 +223,7 @@ def kernel_inputs(plant, loop, ready, *, runs: int, refs, dv, du, Ts: float, sub
     positions and inputs always, the states with ``record_states``, measurements and estimates with
     ``record_measurements`` (the estimates only when there is an estimator); ``events`` slots
     per lane; ``output_runs`` lanes of outputs (default ``runs``; 0: the caller gives each chunk
-    its own, :func:`loop_outputs`).
+    its own, :func:`loop_outputs`); ``record_positions=False`` leaves ``P`` without samples.
     """
     facts = plant_facts(plant)
     n, m, p = facts.n, facts.m, facts.p
@@ -242,7 +247,7 @@ def kernel_inputs(plant, loop, ready, *, runs: int, refs, dv, du, Ts: float, sub
                     int(substeps), bool(stop_on_loss), int(loss_steps))
     out = loop_outputs(runs if output_runs is None else output_runs, steps, n=n, m=m, p=p,
                        record_states=record_states, record_measurements=record_measurements,
-                       has_estimator=est.on, events=events)
+                       has_estimator=est.on, events=events, record_positions=record_positions)
     return KernelInputs(lanes_plant, sensors, est, ctrl, act, run, out)
 
 

@@ -1,0 +1,248 @@
+"""The single run's compiled closed loop: one lane, every signal a scalar.
+
+:func:`run_one` runs the loop of :func:`maglab.sim.compiled_loop.run_lanes` for one run, with
+the same operations in the same order (so the same bits; ``tests/test_sim_one_lane.py``
+compares the two on every plant family), written for one lane: the plant's state is a tuple
+of floats advanced in registers (:func:`maglab.sim.integrate.rk4_contact`), each row of the
+estimator's and the controller's matrix products is summed in a register (not in memory, as
+the lanes' loops over the lanes must), the delay lines' slots are counters (no division per
+sample), the sensor noise is drawn from the run's generator as the loop goes (the same
+numbers, in the same order, as ``rng.standard_normal((steps, p))``; no noise array), and only
+what ``simulate`` returns is recorded (no position trace beside the states).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from maglab.plants.kernel_api import input_tuple, state_tuple, theta_tuple
+from maglab.plants.state_tuples import get_at
+from maglab.sim.compiled_loop import (
+    _hall_position,
+    _hall_voltage,
+    _inverse_characteristic,
+    _polyval,
+    lane_events,
+)
+from maglab.sim.integrate import rk4_contact
+
+__all__ = ["run_one"]
+
+#: Samples whose noise is drawn at once (a call per draw in the sample's path would make the
+#: compiler keep the loop's values in memory around it).
+_BLOCK = 64
+
+
+@njit(error_model="numpy")
+def _to_volts(v, q, ck, coef, xmin, xmax, unit):
+    """Output ``q``'s sensor voltage at the position ``v`` [m] through its characteristic
+    (``ck`` 1: the polynomial, 2: the Hall sensor), as ``run_lanes``' sensor loops."""
+    if ck == 1:
+        return _polyval(min(max(v, xmin[q]), xmax[q]) / unit[q], coef[q])
+    return _hall_voltage(v, q, coef, xmin, xmax)
+
+
+@njit(error_model="numpy")
+def _to_position(v, q, ck, coef, dcoef, unit, xmin, xmax, grid, table):
+    """The position [m] output ``q``'s characteristic ``ck`` gives for the voltage ``v``."""
+    if ck == 1:
+        return _inverse_characteristic(v, q, coef, dcoef, unit, xmin, xmax, grid, table)
+    return _hall_position(v, q, coef, xmin, xmax)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def run_one(kind, inputs, rng, noisy):
+    """Run lane 0 of ``inputs`` (:class:`maglab.sim.kernel_inputs.KernelInputs` of one run)
+    over ``inputs.run.ref.size`` samples, writing ``inputs.out`` (``U``, and ``X``, ``Y``,
+    ``XH`` when they have samples; ``P`` is not written), as
+    :func:`maglab.sim.compiled_loop.run_lanes` does for that lane. The noise is drawn from
+    ``rng`` (a ``numpy.random.Generator``) when ``noisy``: ``p`` unit normals per sample, in
+    the outputs' order (``inputs.run.noise`` is not read); a run that stops early draws the
+    rest, so that ``rng`` ends where ``rng.standard_normal((steps, p))`` leaves it.
+    """
+    pl, se, es, co, ac, ru, out = inputs
+    thetas, x0s, lo_a, hi_a, ip, iv = pl
+    (out_idx, stds, s_quant, s_low, s_high, s_char, s_coef, s_dcoef, s_unit, s_xmin, s_xmax,
+     s_grid, s_table, meas_delay) = se
+    has_est, xh0s, Ae, Be, Le, ce = es
+    meas_src, meas_idx, Ac, Bc, Cc, Dc, w0, u0c, xc0, Bs, Fc, windup, cu_min, cu_max = co
+    a_min_a, a_max_a, a_quant, ctrl_delay, u_inits = ac
+    _noise, ref, dv, du, Ts, substeps, stop_on_loss, loss_steps = ru
+    _P, U, X, Y, XH, ev_t, ev_code, k_end, status, contact, n_ev = out
+    n = x0s.shape[1]
+    p = out_idx.size
+    m = u_inits.shape[1]
+    nw = w0.size
+    nc = xc0.size
+    steps = ref.size
+    rec_x = X.shape[1] > 0
+    rec_y = Y.shape[1] > 0
+    rec_xh = XH.shape[1] > 0
+    has_fc = np.any(Fc != 0.0)
+    has_bs = np.any(Bs != 0.0)
+    h = Ts / substeps
+    lo, hi = lo_a[0], hi_a[0]
+    th = theta_tuple(kind, thetas[0])
+    x = state_tuple(kind, x0s[0])
+    U0, X0, Y0, XH0, a_min, a_max = U[0], X[0], Y[0], XH[0], a_min_a[0], a_max_a[0]
+    xh = xh0s[0].copy()
+    xhn = np.empty(n)
+    xc = xc0.copy()
+    xcn = np.empty(nc)
+    u_prev = u_inits[0].copy()
+    ybuf = np.zeros((meas_delay + 1, p))
+    ubuf = np.empty((ctrl_delay + 1, m))
+    for q in range(ctrl_delay + 1):
+        for i in range(m):
+            ubuf[q, i] = u_prev[i]
+    wv = np.empty(nw)
+    v_raw = np.empty(m)
+    u_sat = np.empty(m)
+    u = np.empty(m)
+    up = np.empty(m)
+    since = np.zeros(1, dtype=np.int64)
+    quantized = np.flatnonzero(s_quant > 0)  # the outputs read in steps
+    actuated = np.arange(m) if a_quant > 0 else np.arange(0)  # the inputs set in steps
+    draws = np.empty(_BLOCK * p if noisy else 0)
+    k_end[0] = steps
+    status[0] = 0
+    contact[0] = 0
+    n_ev[0] = 0
+    slot = 0  # the measurement written at sample k: k mod (meas_delay + 1)
+    in_slot = 0  # the command written at sample k: k mod (ctrl_delay + 1)
+    k = 0
+    while k < steps:
+        t = k * Ts
+        # sensors, then the measurement delay: the reading of sample max(k - delay, 0). In
+        # passes over the outputs, with the optional steps as loops over the outputs they
+        # apply to (a branch on them, LLVM computes both sides and selects: a division on
+        # every sample's path); no helper takes the arrays (a call reference-counts each)
+        if noisy and k % _BLOCK == 0:  # the next block's draws, ahead of its samples
+            for i in range(min(_BLOCK, steps - k) * p):
+                draws[i] = rng.standard_normal()
+        row = (k % _BLOCK) * p
+        for q in range(p):
+            v = get_at(x, out_idx[q])
+            ck = s_char[q]
+            if ck != 0:  # through the characteristic: noise and steps in volts
+                v = _to_volts(v, q, ck, s_coef, s_xmin, s_xmax, s_unit)
+            if noisy:
+                v += draws[row + q] * stds[q]
+            ybuf[slot, q] = v
+        for q in quantized:
+            qq = s_quant[q]
+            ybuf[slot, q] = np.round(ybuf[slot, q] / qq) * qq
+        for q in range(p):
+            v = ybuf[slot, q]
+            ck = s_char[q]
+            if ck != 0:
+                v = _to_position(v, q, ck, s_coef, s_dcoef, s_unit, s_xmin, s_xmax, s_grid,
+                                 s_table)
+            if v < s_low[q]:
+                v = s_low[q]
+            if v > s_high[q]:
+                v = s_high[q]
+            ybuf[slot, q] = v
+        ys = 0
+        if k >= meas_delay:
+            ys = slot + 1 if slot < meas_delay else 0
+        if has_est:
+            for i in range(n):
+                acc = ce[i]
+                for q in range(n):
+                    acc += Ae[i, q] * xh[q]
+                for q in range(m):
+                    acc += Be[i, q] * u_prev[q]
+                for q in range(p):
+                    acc += Le[i, q] * ybuf[ys, q]
+                xhn[i] = acc
+            for i in range(n):
+                xh[i] = xhn[i]
+        # controller input: the true state (0), the estimate (1) or the measurements (2)
+        for i in range(nw - 1):
+            r = meas_idx[i]
+            if meas_src == 0:
+                wv[i] = get_at(x, r) - w0[i]
+            elif meas_src == 1:
+                wv[i] = xh[r] - w0[i]
+            else:
+                wv[i] = ybuf[ys, r] - w0[i]
+        wv[nw - 1] = ref[k] - w0[nw - 1]
+        if k == 0 and has_fc:  # states set from the first sample
+            for i in range(nc):
+                acc = xc[i]
+                for q in range(nw):
+                    acc += Fc[i, q] * wv[q]
+                xc[i] = acc
+        for i in range(m):
+            acc = u0c[i]
+            for q in range(nc):
+                acc += Cc[i, q] * xc[q]
+            for q in range(nw):
+                acc += Dc[i, q] * wv[q]
+            v_raw[i] = acc
+            u_sat[i] = min(max(acc, cu_min[i]), cu_max[i])
+            u[i] = u_sat[i]
+        for i in actuated:  # the actuator's quantum, when it has one
+            u[i] = np.round(u[i] / a_quant) * a_quant
+        for i in range(m):
+            u[i] = min(max(u[i], a_min[i]), a_max[i])
+        for i in range(nc):
+            acc = 0.0
+            for q in range(nc):
+                acc += Ac[i, q] * xc[q]
+            if windup[i]:  # conditional integration
+                inc = 0.0
+                for q in range(nw):
+                    inc += Bc[i, q] * wv[q]
+                for q in range(m):
+                    push = Cc[q, i] * inc
+                    if (v_raw[q] > cu_max[q] and push > 0) or (v_raw[q] < cu_min[q] and push < 0):
+                        inc = 0.0
+                acc += inc
+            else:
+                for q in range(nw):
+                    acc += Bc[i, q] * wv[q]
+            if has_bs:
+                for q in range(m):
+                    acc += Bs[i, q] * (u_sat[q] - u0c[q])
+            xcn[i] = acc
+        for i in range(nc):
+            xc[i] = xcn[i]
+        out_slot = in_slot + 1 if in_slot < ctrl_delay else 0
+        for i in range(m):
+            ubuf[in_slot, i] = u[i]
+            ua = ubuf[out_slot, i] if ctrl_delay > 0 else u[i]
+            up[i] = ua + du[k, i]
+            u_prev[i] = ua
+        for i in range(m):
+            U0[k, i] = u_prev[i]
+        if rec_x:
+            for i in range(n):
+                X0[k, i] = get_at(x, i)
+        if rec_y:
+            for q in range(p):
+                Y0[k, q] = ybuf[slot, q]
+        if rec_xh:
+            for i in range(n):
+                XH0[k, i] = xh[i]
+        # RK4 over one sample, input held, contact after each step
+        x, c = rk4_contact(kind, th, x, input_tuple(kind, up), iv, dv[0, k], h, substeps, ip,
+                           lo, hi)
+        slot = slot + 1 if slot < meas_delay else 0
+        in_slot = out_slot
+        k += 1
+        probe = 0.0
+        for i in range(n):
+            probe += get_at(x, i) * 0.0  # NaN unless every state is finite
+        if probe == probe and c == 0 and contact[0] == 0:
+            continue
+        if lane_events(0, probe == probe, c, k - 1, t + Ts, ev_t, ev_code, n_ev, status,
+                       contact, since, stop_on_loss, loss_steps):
+            k_end[0] = k
+            break
+    if noisy:  # the draws of the samples not run (those of k's block are drawn)
+        drawn = min(steps, (k + _BLOCK - 1) // _BLOCK * _BLOCK)
+        for _ in range((steps - drawn) * p):
+            rng.standard_normal()
