@@ -64,23 +64,33 @@ def kernel_spec(plant):
     """``(kind, theta)`` of the compiled kernel of ``plant``, or ``None`` when its family has
     none or it belongs to no registered family (an unregistered subclass included: it may
     change the physics). ``theta`` is a new array."""
+    held = _SPEC_IDS.get(id(plant))  # by identity first: a frozen plant hashes every field
+    if held is not None and held[0] is plant:
+        spec = held[1]
+        return None if spec is False else (spec[0], spec[1].copy())
     try:
         spec = _SPECS.get(plant)
     except TypeError:  # an unhashable plant: no memo
         spec = None
+        hashable = False
+    else:
+        hashable = True
     if spec is None:
         module = kernel_module(plant)
         spec = False if module is None else (module.kernel_spec(plant) or False)
-        try:
+        if hashable:
             if len(_SPECS) >= 64:
                 _SPECS.clear()
             _SPECS[plant] = spec
-        except TypeError:
-            pass
+    if hashable:
+        if len(_SPEC_IDS) >= 64:
+            _SPEC_IDS.clear()
+        _SPEC_IDS[id(plant)] = (plant, spec)  # holds the plant: its id stays its own
     return None if spec is False else (spec[0], spec[1].copy())
 
 
 _SPECS: dict = {}  # per frozen plant: its kind and parameter vector
+_SPEC_IDS: dict = {}  # the same, by the plant's identity
 
 
 # ---------------------------------------------------------------------- lane modes

@@ -69,7 +69,7 @@ def default_actuator(plant) -> Actuator:
         actuator.u_max.setflags(write=False)
         return actuator
 
-    return memo(_DEFAULTS, plant, compute)  # a frozen record of a frozen plant
+    return memo(_DEFAULTS, plant, compute, same=(plant,))  # a frozen record of a frozen plant
 
 
 _DEFAULTS: dict = {}

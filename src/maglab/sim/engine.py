@@ -150,7 +150,8 @@ def simulate(plant, loop: ClosedLoop, reference, *, duration: float | None = Non
                 f"simulate: platform = {platform!r} m must lie in ({lo}, {hi}] m, the travel"
             )
         hi = float(platform)
-    r0 = float(reference(0.0))
+    r0 = (memo(_STARTS, reference, lambda: float(reference(0.0)), same=(reference,))
+          if is_pure_reference(reference) else float(reference(0.0)))
     op0 = _operating_point(plant, r0)
     substeps = (_default_substeps(plant, r0, Ts) if substeps is None else
                 check_substeps(substeps, plant, op0, Ts, who="simulate"))
@@ -180,7 +181,8 @@ def simulate(plant, loop: ClosedLoop, reference, *, duration: float | None = Non
     if status == "ok" and contact != 0:
         status = "stuck-to-coil" if contact < 0 else "levitation-lost"
     window = (memo(_WINDOWS, (reference, T.size, Ts, limits.settle_time),
-                   lambda: judged_window(T, R, settle_time=limits.settle_time))
+                   lambda: judged_window(T, R, settle_time=limits.settle_time),
+                   same=(reference,))
               if is_pure_reference(reference) else None)
     verdict = judge(T, X[:, ip], R, U, actuator.u_min, actuator.u_max, travel=travel,
                     base_status=status, limits=limits, window=window)
@@ -228,6 +230,7 @@ class RunSetup:
 
 
 _OPS: dict = {}
+_STARTS: dict = {}
 _SUBSTEPS: dict = {}
 _WINDOWS: dict = {}
 _WARNINGS: dict = {}
@@ -245,19 +248,21 @@ def _setpoint_warnings(plant, loop, reference, refs, Ts: float) -> list[str]:
     if not is_pure_reference(reference):
         return compute()
     return list(memo(_WARNINGS, (plant, loop.sensors, reference, refs.size, Ts),
-                     lambda: tuple(compute())))
+                     lambda: tuple(compute()), same=(plant, loop.sensors, reference)))
 
 
 def _operating_point(plant, position: float):
     """``equilibrium(plant, position=position)``, remembered per (plant, position): the plants
     are frozen and their equilibria pure (the caller only reads it)."""
-    return memo(_OPS, (plant, position), lambda: equilibrium(plant, position=position))
+    return memo(_OPS, (plant, position), lambda: equilibrium(plant, position=position),
+                same=(plant,))
 
 
 def _default_substeps(plant, position: float, Ts: float) -> int:
     """:func:`auto_substeps` at the equilibrium at ``position``, remembered."""
     return memo(_SUBSTEPS, (plant, position, Ts),
-                 lambda: auto_substeps(plant, _operating_point(plant, position), Ts))
+                lambda: auto_substeps(plant, _operating_point(plant, position), Ts),
+                same=(plant,))
 
 
 def check_loop(plant, loop: ClosedLoop, reference, duration, *, who: str):
@@ -472,7 +477,7 @@ def compiled_plan(plant, loop, *, method: str = "rk4"):
     if kernel_spec(plant) is None:  # e.g. an AGH plant with another inductance law
         return None, (f"the {family.name} family's kernel does not cover {plant.name}'s "
                       "parameters (its own f runs)")
-    idx = memo(_SELECTIONS, plant, lambda: output_selection(plant))
+    idx = memo(_SELECTIONS, plant, lambda: output_selection(plant), same=(plant,))
     if idx is None:
         return None, f"{plant.name}'s output map h is not a selection of states"
     if loop.sensors is not None:
@@ -499,7 +504,7 @@ def compiled_plan(plant, loop, *, method: str = "rk4"):
     # entry holding the forms so that their ids stay theirs
     key = (plant, ctrl, est, id(cform), id(eform))
     return memo(_PLANS, key, lambda: (_checked_plan(plant, loop, idx, cform, eform),
-                                      cform, eform))[0], ""
+                                      cform, eform), same=(plant, ctrl, est))[0], ""
 
 
 def _checked_plan(plant, loop, idx, cform, eform):
@@ -558,6 +563,7 @@ def _run_compiled(setup: RunSetup, ready):
         loss_steps=setup.loss_steps, x0=setup.x0, est_x0=setup.est_x0, u_init=setup.u_init,
         theta=theta, lo=setup.lo, hi=setup.hi, record_states=True, record_measurements=True,
         record_positions=False,  # the states hold them
+        copy_signals=False,  # this run's own arrays, which the kernel only reads
         events=2 * steps + 1)  # at most two events per sample (a release and a contact)
     noisy = bool(np.any(inputs.sensors.noise_std > 0))
     if noisy and setup.rng is None:

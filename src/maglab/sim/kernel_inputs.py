@@ -212,7 +212,7 @@ def kernel_inputs(plant, loop, ready, *, runs: int, refs, dv, du, Ts: float, sub
                   stop_on_loss: bool, loss_steps: int, x0, est_x0, u_init, theta, lo: float,
                   hi: float, record_states: bool, record_measurements: bool,
                   events: int, output_runs: int | None = None,
-                  record_positions: bool = True) -> KernelInputs:
+                  record_positions: bool = True, copy_signals: bool = True) -> KernelInputs:
     """The records of ``runs`` lanes of the loop ``loop`` around ``plant``.
 
     ``ready`` is :func:`maglab.sim.engine.compiled_ready`'s ``(out_idx, cform, eform, source,
@@ -223,7 +223,9 @@ def kernel_inputs(plant, loop, ready, *, runs: int, refs, dv, du, Ts: float, sub
     positions and inputs always, the states with ``record_states``, measurements and estimates with
     ``record_measurements`` (the estimates only when there is an estimator); ``events`` slots
     per lane; ``output_runs`` lanes of outputs (default ``runs``; 0: the caller gives each chunk
-    its own, :func:`loop_outputs`); ``record_positions=False`` leaves ``P`` without samples.
+    its own, :func:`loop_outputs`); ``record_positions=False`` leaves ``P`` without samples;
+    ``copy_signals=False`` takes ``refs``, ``dv`` and ``du`` as they are (the caller's own
+    C-contiguous float arrays, which the kernel only reads) instead of copies.
     """
     facts = plant_facts(plant)
     n, m, p = facts.n, facts.m, facts.p
@@ -237,14 +239,16 @@ def kernel_inputs(plant, loop, ready, *, runs: int, refs, dv, du, Ts: float, sub
     # entry holding the plan and the sensor model so that their ids stay theirs
     key = (plant, id(ready), id(loop.sensors), int(loop.measurement_delay))
     sensors, est_forms, ctrl = memo(_CONSTANT, key, lambda: (
-        *_constant_records(plant, loop, ready, n=n, m=m, p=p), ready, loop.sensors))[:3]
+        *_constant_records(plant, loop, ready, n=n, m=m, p=p), ready, loop.sensors),
+        same=(plant,))[:3]
     est = EstimatorInputs(ready[2] is not None, np.tile(_own(est_x0), (runs, 1)), *est_forms)
     act = ActuatorInputs(np.tile(_own(actuator.u_min), (runs, 1)),
                          np.tile(_own(actuator.u_max), (runs, 1)),
                          float(actuator.quantum or 0.0), int(loop.control_delay),
                          np.tile(_own(u_init), (runs, 1)))
-    run = RunInputs(np.zeros((runs, 0, p)), _own(refs), _own(dv), _own(du), float(Ts),
-                    int(substeps), bool(stop_on_loss), int(loss_steps))
+    signals = (_own(refs), _own(dv), _own(du)) if copy_signals else (refs, dv, du)
+    run = RunInputs(np.zeros((runs, 0, p)), *signals, float(Ts), int(substeps),
+                    bool(stop_on_loss), int(loss_steps))
     out = loop_outputs(runs if output_runs is None else output_runs, steps, n=n, m=m, p=p,
                        record_states=record_states, record_measurements=record_measurements,
                        has_estimator=est.on, events=events, record_positions=record_positions)

@@ -20,10 +20,30 @@ import numpy as np
 __all__ = ["memo", "PlantFacts", "plant_facts", "reference_samples", "is_pure_reference"]
 
 _LIMIT = 64
+_BY_IDENTITY: dict = {}
 
 
-def memo(table: dict, key, compute):
-    """``compute()`` remembered under ``key`` (recomputed when the key is not hashable)."""
+def memo(table: dict, key, compute, *, same: tuple = ()):
+    """``compute()`` remembered under ``key`` (recomputed when the key is not hashable).
+
+    ``same``: entries of the key (a tuple, or the key itself) found by identity first: a
+    frozen dataclass (a plant, a reference, a sensor model) hashes all its fields at every
+    lookup, which the simulator did ~15 times a call, each a cold walk over the fields after
+    the loop's kernel; the identity entry holds the objects, so that their ids stay theirs.
+    """
+    if same:
+        parts = key if isinstance(key, tuple) else (key,)
+        fast = (id(table), *(("id", id(o)) if any(o is s for s in same) else o for o in parts))
+        try:
+            return _BY_IDENTITY[fast][1]
+        except KeyError:
+            value = memo(table, key, compute)
+            if len(_BY_IDENTITY) >= 4 * _LIMIT:
+                _BY_IDENTITY.clear()
+            _BY_IDENTITY[fast] = (parts, value)
+            return value
+        except TypeError:
+            pass
     try:
         return table[key]
     except KeyError:
@@ -62,7 +82,7 @@ def plant_facts(plant) -> PlantFacts:
                           tuple(s.name for s in states), tuple(s.name for s in inputs),
                           tuple(s.name for s in outputs), (float(lo), float(hi)))
 
-    return memo(_FACTS, plant, compute)
+    return memo(_FACTS, plant, compute, same=(plant,))
 
 
 def is_pure_reference(reference) -> bool:
@@ -86,4 +106,4 @@ def reference_samples(reference, steps: int, Ts: float, sample):
         values.setflags(write=False)
         return values
 
-    return memo(_SAMPLES, (reference, int(steps), float(Ts)), compute)
+    return memo(_SAMPLES, (reference, int(steps), float(Ts)), compute, same=(reference,))

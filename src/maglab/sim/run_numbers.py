@@ -137,11 +137,28 @@ def run_numbers(window, positions, inputs, reference, u_min, u_max, *, Ts: float
     tol = 1e-9 * np.maximum(np.where(np.isfinite(span), np.abs(span), 1.0), 1.0)
     k_end = (np.full(L, N, dtype=np.int64) if lengths is None
              else np.ascontiguousarray(lengths, dtype=np.int64))
+    mask, starts, stops, held = _window_arrays(window, N)
+    out = np.empty((L, len(COLUMNS)))
+    _kernel(P, U, np.ascontiguousarray(reference, dtype=float)[:N], k_end, mask, starts, stops,
+            held, lo, hi, tol, tol, float(Ts), out)
+    return out
+
+
+_WINDOWS: dict = {}
+
+
+def _window_arrays(window, N: int):
+    """``(mask, starts, stops, held)`` of the window's parts within ``N`` samples, as the
+    kernel reads them; remembered per window object (a run's window is itself remembered per
+    reference; the entry holds the window, so its id stays its own; the kernel only reads)."""
+    held_entry = _WINDOWS.get((id(window), N))
+    if held_entry is not None and held_entry[0] is window:
+        return held_entry[1]
     parts = np.array([(a, b, h) for a, b, h in window.parts if b <= N],
                      dtype=np.int64).reshape(-1, 3)
-    out = np.empty((L, len(COLUMNS)))
-    _kernel(P, U, np.ascontiguousarray(reference, dtype=float)[:N], k_end,
-            np.ascontiguousarray(window.mask[:N]), np.ascontiguousarray(parts[:, 0]),
-            np.ascontiguousarray(parts[:, 1]), np.ascontiguousarray(parts[:, 2] != 0), lo,
-            hi, tol, tol, float(Ts), out)
-    return out
+    arrays = (np.ascontiguousarray(window.mask[:N]), np.ascontiguousarray(parts[:, 0]),
+              np.ascontiguousarray(parts[:, 1]), np.ascontiguousarray(parts[:, 2] != 0))
+    if len(_WINDOWS) >= 64:
+        _WINDOWS.clear()
+    _WINDOWS[(id(window), N)] = (window, arrays)
+    return arrays
