@@ -11,10 +11,11 @@ order as the Python loop, so every path gives the same run.
 on structure-of-arrays state (signal first, lane last): each linear step of the sensors,
 estimator and controller is one contiguous loop over the lanes (vectorised), and each RK4
 stage evaluates the right-hand side of every lane in turn, so that the lanes' exp/atan
-latency chains overlap in the CPU's pipelines. A single run is one lane in the mode
-:data:`~maglab.plants.compiled.ONE_LANE`: the same code specialised for one lane known at
-compile time (every loop over the lanes folds away), so that it
-runs as a hand-written scalar loop would. A lane that stops
+latency chains overlap in the CPU's pipelines. The mode
+:data:`~maglab.plants.compiled.ONE_LANE` specialises the same code for one lane known at
+compile time (every loop over the lanes folds away); ``simulate`` runs
+:func:`maglab.sim.one_lane.run_one` instead, the same loop written for one lane (equal to
+this loop's lane to the last bit). A lane that stops
 (divergence, loss of levitation) is still computed and recorded, which keeps every loop free
 of branches and of gathers over a changing set of lanes: its samples from ``k_end`` on are
 not its run's, and the callers cut them (``simulate``) or hold its last value
@@ -475,7 +476,7 @@ def run_lanes(mode, kind, inputs):
                 n_alive -= 1
 
 
-@njit(error_model="numpy")
+@njit(inline="always", error_model="numpy")  # in numba's IR: the lanes loop as it was
 def lane_events(j, finite, c, k, t_next, ev_t, ev_code, n_ev, status, contact, since,
                 stop_on_loss, loss_steps):
     """The events of lane ``j`` after sample ``k`` (ending at ``t_next``): a non-finite state
