@@ -24,7 +24,7 @@ from maglab.errors import ParameterError
 from maglab.linear import equilibrium
 from maglab.linear.checks import check_plant
 from maglab.linear.forms import EstimatorForm
-from maglab.plants.compiled import ONE_LANE, kernel_spec
+from maglab.plants.compiled import kernel_spec
 from maglab.plants.registry import find_family
 from maglab.sim.actuators import Actuator, Disturbance, default_actuator
 from maglab.sim.integrate import (
@@ -150,7 +150,8 @@ def simulate(plant, loop: ClosedLoop, reference, *, duration: float | None = Non
                 f"simulate: platform = {platform!r} m must lie in ({lo}, {hi}] m, the travel"
             )
         hi = float(platform)
-    r0 = float(reference(0.0))
+    r0 = (memo(_STARTS, reference, lambda: float(reference(0.0)), same=(reference,))
+          if is_pure_reference(reference) else float(reference(0.0)))
     op0 = _operating_point(plant, r0)
     substeps = (_default_substeps(plant, r0, Ts) if substeps is None else
                 check_substeps(substeps, plant, op0, Ts, who="simulate"))
@@ -180,7 +181,8 @@ def simulate(plant, loop: ClosedLoop, reference, *, duration: float | None = Non
     if status == "ok" and contact != 0:
         status = "stuck-to-coil" if contact < 0 else "levitation-lost"
     window = (memo(_WINDOWS, (reference, T.size, Ts, limits.settle_time),
-                   lambda: judged_window(T, R, settle_time=limits.settle_time))
+                   lambda: judged_window(T, R, settle_time=limits.settle_time),
+                   same=(reference,))
               if is_pure_reference(reference) else None)
     verdict = judge(T, X[:, ip], R, U, actuator.u_min, actuator.u_max, travel=travel,
                     base_status=status, limits=limits, window=window)
@@ -228,6 +230,7 @@ class RunSetup:
 
 
 _OPS: dict = {}
+_STARTS: dict = {}
 _SUBSTEPS: dict = {}
 _WINDOWS: dict = {}
 _WARNINGS: dict = {}
@@ -245,19 +248,21 @@ def _setpoint_warnings(plant, loop, reference, refs, Ts: float) -> list[str]:
     if not is_pure_reference(reference):
         return compute()
     return list(memo(_WARNINGS, (plant, loop.sensors, reference, refs.size, Ts),
-                     lambda: tuple(compute())))
+                     lambda: tuple(compute()), same=(plant, loop.sensors, reference)))
 
 
 def _operating_point(plant, position: float):
     """``equilibrium(plant, position=position)``, remembered per (plant, position): the plants
     are frozen and their equilibria pure (the caller only reads it)."""
-    return memo(_OPS, (plant, position), lambda: equilibrium(plant, position=position))
+    return memo(_OPS, (plant, position), lambda: equilibrium(plant, position=position),
+                same=(plant,))
 
 
 def _default_substeps(plant, position: float, Ts: float) -> int:
     """:func:`auto_substeps` at the equilibrium at ``position``, remembered."""
     return memo(_SUBSTEPS, (plant, position, Ts),
-                 lambda: auto_substeps(plant, _operating_point(plant, position), Ts))
+                lambda: auto_substeps(plant, _operating_point(plant, position), Ts),
+                same=(plant,))
 
 
 def check_loop(plant, loop: ClosedLoop, reference, duration, *, who: str):
@@ -472,7 +477,7 @@ def compiled_plan(plant, loop, *, method: str = "rk4"):
     if kernel_spec(plant) is None:  # e.g. an AGH plant with another inductance law
         return None, (f"the {family.name} family's kernel does not cover {plant.name}'s "
                       "parameters (its own f runs)")
-    idx = memo(_SELECTIONS, plant, lambda: output_selection(plant))
+    idx = memo(_SELECTIONS, plant, lambda: output_selection(plant), same=(plant,))
     if idx is None:
         return None, f"{plant.name}'s output map h is not a selection of states"
     if loop.sensors is not None:
@@ -499,7 +504,7 @@ def compiled_plan(plant, loop, *, method: str = "rk4"):
     # entry holding the forms so that their ids stay theirs
     key = (plant, ctrl, est, id(cform), id(eform))
     return memo(_PLANS, key, lambda: (_checked_plan(plant, loop, idx, cform, eform),
-                                      cform, eform))[0], ""
+                                      cform, eform), same=(plant, ctrl, est))[0], ""
 
 
 def _checked_plan(plant, loop, idx, cform, eform):
@@ -528,6 +533,8 @@ def _checked_plan(plant, loop, idx, cform, eform):
 
 _PLANS: dict = {}
 _SELECTIONS: dict = {}
+#: The generator handed to the compiled loop of a run without noise (never drawn from).
+_NO_DRAWS = np.random.default_rng(0)
 
 
 def _compiled_ready(plant, loop):
@@ -536,32 +543,33 @@ def _compiled_ready(plant, loop):
 
 
 def _run_compiled(setup: RunSetup, ready):
-    """One run in the compiled loop's single-lane specialisation; returns the record and the
-    kernel's own time [s] (``Trajectory.info["kernel_time"]``)."""
-    from maglab.sim.compiled_loop import EVENT_CODES, run_lanes, standard_normals
+    """One run in the single run's compiled loop (:func:`maglab.sim.one_lane.run_one`: the
+    noise drawn in it from ``setup.rng``); returns the record and the kernel's own time [s]
+    (``Trajectory.info["kernel_time"]``)."""
+    from maglab.sim.compiled_loop import EVENT_CODES
     from maglab.sim.kernel_inputs import kernel_inputs
+    from maglab.sim.one_lane import run_one
 
     plant, loop = setup.plant, setup.loop
     ctrl, est = loop.controller, loop.estimator
     ctrl.reset()
     if est is not None:
         est.reset(setup.est_x0.copy())
-    steps, p = setup.refs.size, plant_facts(plant).p
+    steps = setup.refs.size
     kind, theta = kernel_spec(plant)
     inputs = kernel_inputs(
         plant, loop, ready, runs=1, refs=setup.refs, dv=setup.dvs[None, :], du=setup.dus,
         Ts=setup.Ts, substeps=setup.substeps, stop_on_loss=setup.stop_on_loss,
         loss_steps=setup.loss_steps, x0=setup.x0, est_x0=setup.est_x0, u_init=setup.u_init,
         theta=theta, lo=setup.lo, hi=setup.hi, record_states=True, record_measurements=True,
+        record_positions=False,  # the states hold them
+        copy_signals=False,  # this run's own arrays, which the kernel only reads
         events=2 * steps + 1)  # at most two events per sample (a release and a contact)
-    if np.any(inputs.sensors.noise_std > 0):
-        if setup.rng is None:
-            raise ParameterError("sensor noise needs an rng (numpy.random.default_rng(seed))")
-        noise = np.empty((1, steps, p))
-        standard_normals(setup.rng, noise)
-        inputs = inputs._replace(run=inputs.run._replace(noise=noise))
+    noisy = bool(np.any(inputs.sensors.noise_std > 0))
+    if noisy and setup.rng is None:
+        raise ParameterError("sensor noise needs an rng (numpy.random.default_rng(seed))")
     t0 = _time.perf_counter()
-    run_lanes(ONE_LANE, kind, inputs)
+    run_one(kind, inputs, setup.rng if noisy else _NO_DRAWS, noisy)
     kernel_time = _time.perf_counter() - t0
     out = inputs.out
     k = int(out.k_end[0])
