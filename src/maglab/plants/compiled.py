@@ -16,9 +16,8 @@ the classical Runge-Kutta step in its two forms, the same operations in the same
 the same bits; ``tests/test_plants_compiled_lanes.py``): :func:`rk4_lanes` over the lanes of
 structure-of-arrays state (the batch's loop) and :func:`rk4_state` on one state held in a
 tuple of floats (registers: the single run's loop, the simulator's one-sample step,
-:func:`rk4`). Lane *modes* choose how the loop kernel is specialised: :data:`LANES` (``L``
-lanes, the right-hand side one called SIMD loop) or :data:`ONE_LANE` (one lane known at
-compile time: every loop over the lanes folds away, and the plant runs in tuples).
+:func:`rk4`). The lanes loop takes its lane *mode*, :data:`LANES` (``L`` lanes, the
+right-hand side one called SIMD loop).
 
 This module imports numba; ``maglab.plants`` does not import it, so the physics stays light.
 The kernels use numpy's error model: a division by zero (the ball at ``y = 0`` of the Manna
@@ -48,8 +47,7 @@ from maglab.plants.registry import find_family
 from maglab.plants.state_tuples import add_at, axpy, rk4_combine, store
 
 __all__ = ["kernel_spec", "kernel_module", "rhs", "rhs_lanes", "jacobian", "evaluate", "f", "jac",
-           "rk4", "rk4_lanes", "rk4_state", "lane_count", "LANES", "ONE_LANE", "Lanes",
-           "OneLane"]
+           "rk4", "rk4_lanes", "rk4_state", "lane_count", "LANES", "Lanes"]
 
 
 def kernel_module(plant):
@@ -96,21 +94,16 @@ _SPEC_IDS: dict = {}  # the same, by the plant's identity
 # ---------------------------------------------------------------------- lane modes
 #: ``L`` lanes: loops over ``X.shape[1]``, the right-hand side one SIMD loop called per stage.
 Lanes = namedtuple("Lanes", ["lanes"])
-#: One lane, known to the compiler: every loop over the lanes is one iteration (folded away),
-#: and the plant's state is advanced as a tuple (:func:`rk4_state`).
-OneLane = namedtuple("OneLane", ["lanes"])
-LANES, ONE_LANE = Lanes(0), OneLane(1)
+LANES = Lanes(0)
 
 
 def lane_count(mode, L):  # pragma: no cover - compiled code only
-    """Lanes to loop over: ``L`` (:data:`LANES`) or the constant 1 (:data:`ONE_LANE`)."""
+    """Lanes to loop over: ``L`` (:data:`LANES`)."""
     raise NotImplementedError
 
 
 @overload(lane_count, inline="always")
 def _lane_count(mode, L):
-    if is_kind(mode, OneLane):
-        return lambda mode, L: 1
     if is_kind(mode, Lanes):
         return lambda mode, L: L
     return None

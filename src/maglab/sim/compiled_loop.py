@@ -11,11 +11,9 @@ order as the Python loop, so every path gives the same run.
 on structure-of-arrays state (signal first, lane last): each linear step of the sensors,
 estimator and controller is one contiguous loop over the lanes (vectorised), and each RK4
 stage evaluates the right-hand side of every lane in turn, so that the lanes' exp/atan
-latency chains overlap in the CPU's pipelines. The mode
-:data:`~maglab.plants.compiled.ONE_LANE` specialises the same code for one lane known at
-compile time (every loop over the lanes folds away); ``simulate`` runs
-:func:`maglab.sim.one_lane.run_one` instead, the same loop written for one lane (equal to
-this loop's lane to the last bit). A lane that stops
+latency chains overlap in the CPU's pipelines. ``simulate``'s one run is
+:func:`maglab.sim.one_lane.run_one`, the same loop written for one lane (equal to this loop's
+lane to the last bit). A lane that stops
 (divergence, loss of levitation) is still computed and recorded, which keeps every loop free
 of branches and of gathers over a changing set of lanes: its samples from ``k_end`` on are
 not its run's, and the callers cut them (``simulate``) or hold its last value
@@ -30,10 +28,8 @@ from numba import njit
 from numba.extending import overload
 
 from maglab.errors import ParameterError
-from maglab.plants.compiled import Lanes, OneLane, lane_count, rk4_lanes
-from maglab.plants.kernel_api import input_tuple, is_kind, state_tuple, theta_tuple
-from maglab.plants.state_tuples import store
-from maglab.sim.integrate import rk4_contact
+from maglab.plants.compiled import Lanes, lane_count, rk4_lanes
+from maglab.plants.kernel_api import is_kind
 
 __all__ = ["output_selection", "run_lanes", "standard_normals", "ready_standard_normals",
            "EVENT_CODES"]
@@ -130,47 +126,19 @@ def _hall_position(v, q, coef, xmin, xmax):
     return min(max(coef[q, 2] * b ** coef[q, 3], xmin[q]), xmax[q])
 
 
-def _step_params(mode, kind, th):  # pragma: no cover - compiled code only
-    """The plant parameters as :func:`_sample_step` takes them: ``th (q, L)`` itself
-    (:data:`~maglab.plants.compiled.LANES`) or its one lane as a tuple (``ONE_LANE``: loaded
-    once per run, not per sample)."""
-    raise NotImplementedError
-
-
-@overload(_step_params, inline="always")
-def _step_params_modes(mode, kind, th):
-    if is_kind(mode, OneLane):
-        return lambda mode, kind, th: theta_tuple(kind, th, 0)
-    if is_kind(mode, Lanes):
-        return lambda mode, kind, th: th
-    return None
-
-
 def _sample_step(mode, kind, th, xs, xnext, up, iv, dv, k, h, substeps, ip, lo, hi, clamp, k1,
                  k2, k3, k4, tmp):  # pragma: no cover - compiled code only
-    """``xnext = xs`` advanced over sample ``k`` (``th`` from :func:`_step_params`):
+    """``xnext = xs`` advanced over sample ``k`` (``th (q, L)`` the lanes' parameters):
     ``substeps`` RK4 steps of length ``h`` with the input ``up`` held, the force disturbance
     ``dv[0 or j, k]``, contact at ``lo``/``hi`` after each step (``clamp[j]``: the contact
-    after the last); ``k1..tmp`` ``(n, L)`` scratch.
-    :data:`~maglab.plants.compiled.LANES`: :func:`~maglab.plants.compiled.rk4_lanes` on
-    every lane; :data:`~maglab.plants.compiled.ONE_LANE`: the state in registers
-    (:func:`maglab.sim.integrate.rk4_contact`, the one-sample step of ``simulate``'s Python
-    engine too)."""
+    after the last); ``k1..tmp`` ``(n, L)`` scratch; :func:`~maglab.plants.compiled.rk4_lanes`
+    on every lane."""
     raise NotImplementedError
 
 
 @overload(_sample_step, inline="always")
 def _sample_step_modes(mode, kind, th, xs, xnext, up, iv, dv, k, h, substeps, ip, lo, hi,
                        clamp, k1, k2, k3, k4, tmp):
-    if is_kind(mode, OneLane):
-        def one(mode, kind, th, xs, xnext, up, iv, dv, k, h, substeps, ip, lo, hi, clamp, k1,
-                k2, k3, k4, tmp):
-            x, c = rk4_contact(kind, th, state_tuple(kind, xs, 0),
-                               input_tuple(kind, up, 0), iv, dv[0, k], h, substeps, ip, lo[0],
-                               hi[0])
-            store(x, xnext, 0)
-            clamp[0] = c
-        return one
     if not is_kind(mode, Lanes):
         return None
 
@@ -201,13 +169,12 @@ def run_lanes(mode, kind, inputs):
     """Run the lanes of ``inputs`` (:class:`maglab.sim.kernel_inputs.KernelInputs`) over
     ``inputs.run.ref.size`` samples, writing ``inputs.out``.
 
-    ``mode`` is :data:`~maglab.plants.compiled.LANES` (any number of lanes) or
-    :data:`~maglab.plants.compiled.ONE_LANE` (exactly one); ``kind`` the plant family's kernel
-    kind (:func:`maglab.plants.compiled.kernel_spec`); numba compiles one specialisation per
-    mode and family. Each sample: the sensors (with the polynomial or Hall characteristic, noise,
-    quantization, saturation), the measurement delay, the estimator form, the controller form
-    (conditional integration, back-calculation, first-sample states), the actuator (clip,
-    quantum) and the command delay, then ``substeps`` RK4 steps
+    ``mode`` is :data:`~maglab.plants.compiled.LANES` (any number of lanes); ``kind`` the
+    plant family's kernel kind (:func:`maglab.plants.compiled.kernel_spec`); numba compiles
+    one specialisation per family. Each sample: the sensors (with the polynomial or Hall
+    characteristic, noise, quantization, saturation), the measurement delay, the estimator
+    form, the controller form (conditional integration, back-calculation, first-sample
+    states), the actuator (clip, quantum) and the command delay, then ``substeps`` RK4 steps
     (:func:`maglab.plants.compiled.rk4_lanes`) with the input held and contact at the lanes'
     ``lo``/``hi`` after each. Every lane is recorded at every sample (a stopped lane's samples
     from ``k_end[l]`` on are not its run's).
@@ -240,7 +207,6 @@ def run_lanes(mode, kind, inputs):
     # computed (never recorded): no gathers over a changing set of lanes.
     xs = np.ascontiguousarray(x0s.T)
     th = np.ascontiguousarray(thetas.T)  # (q, L), as the right-hand sides read it
-    thp = _step_params(mode, kind, th)
     xh = np.ascontiguousarray(xh0s.T)
     xhn = np.empty((n, L))
     xc = np.empty((nc, L))
@@ -446,7 +412,7 @@ def run_lanes(mode, kind, inputs):
                 for j in range(L):
                     XH[j, k, i] = xh[i, j]
         # RK4 over one sample, input held, contact after each step
-        _sample_step(mode, kind, thp, xs, xnext, up, iv, dv, k, h, substeps, ip, lo, hi, clamp,
+        _sample_step(mode, kind, th, xs, xnext, up, iv, dv, k, h, substeps, ip, lo, hi, clamp,
                      k1, k2, k3, k4, tmp)
         for i in range(n):
             for j in range(L):
