@@ -153,9 +153,13 @@ def fault_rigs():
     procs = {}
     try:
         for spec, _, _ in FAULTS:
-            procs[spec] = VirtualRigProcess("inteco-rig", args=["--fault", spec])
+            procs[spec] = VirtualRigProcess("inteco-rig", args=["--fault", spec], ready=False)
+        for vr in procs.values():
+            vr.wait_ready()
         yield procs
     finally:
+        for vr in procs.values():  # all told first: their shutdowns overlap too
+            vr.proc.terminate()
         for vr in procs.values():
             vr.stop()
 

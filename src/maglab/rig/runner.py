@@ -121,10 +121,14 @@ def run_on_rig(rig_url: str, *, plant, controller: str, estimator: str,
 
 class VirtualRigProcess:
     """``maglab rig virtual PRESET`` as a child process: ``url`` is where it listens
-    (``udp://127.0.0.1:PORT`` or ``serial://PTY``). Use as a context manager."""
+    (``udp://127.0.0.1:PORT`` or ``serial://PTY``). Use as a context manager.
+
+    ``ready=False`` returns as soon as the process is started; :meth:`wait_ready` then reads
+    its address (several rigs started first and waited for after start up together)."""
 
     def __init__(self, preset: str = "inteco-rig", *, pty: bool = False, args=(),
-                 start_timeout: float = 30.0, python: str | None = None) -> None:
+                 start_timeout: float = 30.0, python: str | None = None,
+                 ready: bool = True) -> None:
         cmd = [python or sys.executable, "-m", "maglab", "rig", "virtual", preset]
         cmd += ["--pty"] if pty else ["--listen", "udp://127.0.0.1:0"]
         cmd += list(args)
@@ -135,7 +139,15 @@ class VirtualRigProcess:
         self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=self.log, text=True,
                                      env=env)
         self.url = None
-        deadline = time.monotonic() + start_timeout
+        self.start_timeout = start_timeout
+        if ready:
+            self.wait_ready()
+
+    def wait_ready(self) -> str:
+        """Wait for the process to print where it listens; its ``url``."""
+        if self.url is not None:
+            return self.url
+        deadline = time.monotonic() + self.start_timeout
         lines = []
         while time.monotonic() < deadline:
             line = self.proc.stdout.readline()
@@ -151,6 +163,7 @@ class VirtualRigProcess:
             self.log.seek(0)
             err = self.log.read()
             raise RigError(f"the virtual rig did not start: {''.join(lines)} {err}".strip())
+        return self.url
 
     def stop(self, timeout: float = 5.0) -> int:
         if self.proc.poll() is None:
