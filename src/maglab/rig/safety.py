@@ -162,7 +162,8 @@ class Supervisor:
                                    f"[{self.u_min[j]:.6g}, {self.u_max[j]:.6g}]")
                     return "sensor-stuck"
         else:
-            self.stuck_watch = self.stuck_watch or self.last_z == self.last_z  # not the first
+            if not math.isnan(self.last_z):  # a change from an earlier reading: it has moved
+                self.stuck_watch = True
             self.same = 0
             for j in range(len(self.u_min)):
                 self.u_min[j], self.u_max[j] = math.inf, -math.inf
