@@ -104,13 +104,14 @@ def test_analyze_plant_file_roundtrip(capsys, tmp_path):
 def test_command_listing_has_whole_summaries():
     """``maglab --help`` lists each command with the first paragraph of its help, its
     docstring's line breaks joined (typer's listing alone cuts them mid-sentence)."""
+    import os
     import re
 
     from maglab.cli.main import app
 
     wide = {"COLUMNS": "400", "TERM": "dumb", "NO_COLOR": "1"}
     done = subprocess.run([sys.executable, "-m", "maglab", "--help"], capture_output=True,
-                          text=True, env={**__import__("os").environ, **wide}, timeout=60)
+                          text=True, env={**os.environ, **wide}, timeout=60)
     assert done.returncode == 0
     rows = {m.group(1): m.group(2).strip() for m in
             re.finditer(r"^[│| ]*([a-z]+) {2,}(\S.*?)[│| ]*$", done.stdout, re.M)}
