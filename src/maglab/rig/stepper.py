@@ -30,6 +30,13 @@ from numba import njit
 
 from maglab.errors import ParameterError
 from maglab.linear import equilibrium
+from maglab.linear.form_kernels import (
+    any_nonzero,
+    controller_output,
+    controller_update,
+    estimate,
+    first_sample,
+)
 from maglab.sim import ClosedLoop
 
 __all__ = ["RUNTIME_ENGINE", "RuntimeEngine", "Stepper", "bumpless_states",
@@ -38,65 +45,30 @@ __all__ = ["RUNTIME_ENGINE", "RuntimeEngine", "Stepper", "bumpless_states",
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def _estimate(Ae, Be, Le, ce, xh, xh_tmp, u_prev, y, est_idx):
-    n = xh.size
-    for i in range(n):
-        acc = ce[i]
-        for q in range(n):
-            acc += Ae[i, q] * xh[q]
-        for q in range(u_prev.size):
-            acc += Be[i, q] * u_prev[q]
-        for q in range(est_idx.size):
-            acc += Le[i, q] * y[est_idx[q]]
-        xh_tmp[i] = acc
-    for i in range(n):
-        xh[i] = xh_tmp[i]
+    """The estimator form's update of ``xh`` from the reading ``y (p,)`` (its ``est_idx``
+    outputs): :func:`maglab.linear.form_kernels.estimate`, for the samples run from Python."""
+    estimate(Ae, Be, Le, ce, xh, xh_tmp, u_prev, y[None, :], 0, est_idx)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def _form_step(first, y, r, has_est, Ae, Be, Le, ce, xh, xh_tmp, u_prev, est_idx, src,
                meas_idx, w0, Fc, Cc, Dc, u0, u_min, u_max, Ac, Bc, Bs, windup, xc, xc_tmp, w,
                v, u):
-    """One sample of estimator + controller forms; writes ``u`` (and ``u_prev``)."""
+    """One sample of estimator + controller forms (:mod:`maglab.linear.form_kernels`);
+    writes ``u`` (and ``u_prev``)."""
     if has_est:
-        _estimate(Ae, Be, Le, ce, xh, xh_tmp, u_prev, y, est_idx)
+        estimate(Ae, Be, Le, ce, xh, xh_tmp, u_prev, y[None, :], 0, est_idx)
     nw = w.size
     for i in range(nw - 1):
         s = xh[meas_idx[i]] if src == 1 else y[meas_idx[i]]
         w[i] = s - w0[i]
     w[nw - 1] = r - w0[nw - 1]
-    nc = xc.size
-    m = u.size
     if first:
-        for i in range(nc):
-            for q in range(nw):
-                xc[i] += Fc[i, q] * w[q]
-    for i in range(m):
-        acc = u0[i]
-        for q in range(nc):
-            acc += Cc[i, q] * xc[q]
-        for q in range(nw):
-            acc += Dc[i, q] * w[q]
-        v[i] = acc
-        u[i] = min(max(acc, u_min[i]), u_max[i])
-    for i in range(nc):
-        acc = 0.0
-        for q in range(nc):
-            acc += Ac[i, q] * xc[q]
-        inc = 0.0
-        for q in range(nw):
-            inc += Bc[i, q] * w[q]
-        if windup[i]:  # conditional integration (forms docstring)
-            for q in range(m):
-                push = Cc[q, i] * inc
-                if (v[q] > u_max[q] and push > 0) or (v[q] < u_min[q] and push < 0):
-                    inc = 0.0
-        acc += inc
-        for q in range(m):
-            acc += Bs[i, q] * (u[q] - u0[q])
-        xc_tmp[i] = acc
-    for i in range(nc):
-        xc[i] = xc_tmp[i]
-    for i in range(m):
+        first_sample(xc, Fc, w)
+    controller_output(xc, w, u0, Cc, Dc, u_min, u_max, v, u)
+    controller_update(xc, xc_tmp, w, Ac, Bc, Cc, Bs, u0, windup, any_nonzero(Bs), v, u, u_min,
+                      u_max)
+    for i in range(u.size):
         u_prev[i] = u[i]
 
 

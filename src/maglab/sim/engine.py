@@ -37,10 +37,11 @@ from maglab.sim.integrate import (
 from maglab.sim.kernel_inputs import characteristic_code
 from maglab.sim.kernels import has_kernel, mechanics, python_rhs
 from maglab.sim.run_cache import is_pure_reference, memo, plant_facts, reference_samples
+from maglab.sim.run_numbers import COLUMNS, bound_tolerances, window_arrays
 from maglab.sim.sensors import SensorModel
 from maglab.sim.setpoints import setpoint_warnings
 from maglab.sim.trajectory import Event, Trajectory
-from maglab.sim.verdict import DEFAULT_LIMITS, VerdictLimits, judge, judged_window
+from maglab.sim.verdict import DEFAULT_LIMITS, VerdictLimits, judge, judged_window, verdict_of
 from maglab.validation import real, real_array
 
 __all__ = ["ClosedLoop", "simulate", "compiled_plan", "SIM_METHODS", "ENGINES"]
@@ -123,6 +124,118 @@ def simulate(plant, loop: ClosedLoop, reference, *, duration: float | None = Non
         What an ``ok`` run must meet (:mod:`maglab.sim.verdict`): ``Trajectory.status`` is
         the verdict, ``Trajectory.info["verdict"]`` its numbers and limits.
     """
+    if rng is not None and not isinstance(rng, np.random.Generator):
+        raise ParameterError(f"simulate: rng must be a numpy.random.Generator "
+                             f"(numpy.random.default_rng(seed)) or None, got {rng!r}")
+    prep = prepared_run(plant, loop, reference, duration=duration, x0=x0, method=method,
+                        substeps=substeps, stop_on_loss=stop_on_loss, loss_time=loss_time,
+                        estimator_x0=estimator_x0, engine=engine, platform=platform,
+                        limits=limits)
+    setup, facts = prep.setup, prep.facts
+    wall0 = _time.perf_counter()
+    kernel_time = numbers = None
+    if prep.kernel is not None:
+        rec, kernel_time, numbers = _run_compiled(prep, rng)
+        path = "compiled-loop"
+    else:
+        rec = _run_python(prep, rng, method)
+        path = "python-loop"
+    T, X, Y, XH, U, R, events, status, contact, solve_times = rec
+    if status == "ok" and contact != 0:
+        status = "stuck-to-coil" if contact < 0 else "levitation-lost"
+    ip, actuator = setup.ip, prep.actuator
+    whole = T.size == setup.refs.size
+    if numbers is not None and whole:  # the loop's kernel computed them on its records
+        verdict = verdict_of(numbers, travel=prep.travel, limits=limits, base_status=status,
+                             Ts=setup.Ts)
+    else:
+        window = prep.window if whole else (
+            memo(_WINDOWS, (reference, T.size, setup.Ts, limits.settle_time),
+                 lambda: judged_window(T, R, settle_time=limits.settle_time),
+                 same=(reference,)) if is_pure_reference(reference) else None)
+        verdict = judge(T, X[:, ip], R, U, actuator.u_min, actuator.u_max, travel=prep.travel,
+                        base_status=status, limits=limits, window=window)
+    status = verdict["status"]
+    wall = _time.perf_counter() - wall0
+    diagnostics = getattr(loop.controller, "diagnostics", None)  # MPC: fallback counts
+    return Trajectory(
+        time=T, states=X, measurements=Y, estimates=XH, inputs=U, reference=R,
+        events=tuple(events), status=status, plant=plant.name,
+        state_names=facts.state_names, input_names=facts.input_names,
+        output_names=facts.output_names,
+        position_index=ip, Ts=setup.Ts, u_min=actuator.u_min, u_max=actuator.u_max,
+        solve_times=np.array(solve_times) if solve_times else None,
+        info={"wall_time": wall, "method": method,
+              "substeps": setup.substeps if method == "rk4" else None,
+              "compiled_plant": prep.compiled_plant, "engine": path,
+              "kernel_time": kernel_time, "verdict": verdict,
+              "controller_diagnostics": diagnostics() if callable(diagnostics) else None,
+              "warnings": list(prep.warnings)},
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class PreparedRun:
+    """What :func:`simulate` computes from its arguments before the run (all read-only):
+    the checked :class:`RunSetup`, the plant's facts, the loop's actuator, the plant's travel
+    [m] (the scale of the verdict's limits), the set-point warnings, whether the plant's
+    compiled kernel integrates it, the verdict's window over the whole run (or None: a
+    user's reference, sampled afresh), and for the compiled loop ``kernel``: ``(kind,
+    inputs, noisy)``, the plant's kernel kind, the loop's input records
+    (:class:`maglab.sim.kernel_inputs.KernelInputs` with no output lanes: each run gives its
+    own; the kernel only reads the rest) and whether the sensors draw noise; ``judged``: the
+    window's arrays and the input bounds and their tolerances, as the kernel computes the
+    verdict's numbers with them (:func:`maglab.sim.run_numbers.lane_numbers`; empty without
+    a window); ``time``, ``reference`` ``(steps,)``: the sample times [s] and the reference
+    [m] of the whole run, read-only (every run of these arguments returns them)."""
+
+    setup: RunSetup
+    facts: object
+    actuator: Actuator
+    travel: float
+    warnings: tuple[str, ...]
+    compiled_plant: bool
+    window: object
+    kernel: tuple | None
+    judged: tuple
+    time: np.ndarray
+    reference: np.ndarray
+
+
+_PREPARED: dict = {}
+
+
+def prepared_run(plant, loop, reference, *, duration, x0, method, substeps, stop_on_loss,
+                 loss_time, estimator_x0, engine, platform, limits) -> PreparedRun:
+    """The :class:`PreparedRun` of ``simulate``'s arguments (its checks included: bad ones
+    raise :class:`ParameterError` here). Remembered when every argument is hashable and the
+    reference and the disturbances are maglab's own (frozen) signals, keyed by the plant, the
+    loop and the reference (by identity first), the designs' periods and linear forms, and
+    the other arguments with their types (``1`` is not ``True`` to the checks); a repeated
+    run then redoes none of it: ``simulate`` spent ~1 ms of Python on a cold heap here."""
+    def compute():
+        return _prepare(plant, loop, reference, duration=duration, x0=x0, method=method,
+                        substeps=substeps, stop_on_loss=stop_on_loss, loss_time=loss_time,
+                        estimator_x0=estimator_x0, engine=engine, platform=platform,
+                        limits=limits)
+
+    if not (isinstance(loop, ClosedLoop) and x0 is None and estimator_x0 is None
+            and is_pure_reference(reference)
+            and all(is_pure_reference(d.signal) for d in loop.disturbances)):
+        return compute()  # its checks name what is wrong
+    ctrl, est = loop.controller, loop.estimator
+    forms = tuple(id(o.linear_form()) if hasattr(o, "linear_form") else None
+                  for o in (ctrl, est) if o is not None)
+    typed = tuple((type(v), v) for v in (duration, method, substeps, stop_on_loss, loss_time,
+                                         engine, platform))
+    key = (plant, loop, reference, limits, getattr(ctrl, "Ts", None),
+           getattr(est, "Ts", None), forms, typed)
+    return memo(_PREPARED, key, compute, same=(plant, loop, reference, limits))
+
+
+def _prepare(plant, loop, reference, *, duration, x0, method, substeps, stop_on_loss,
+             loss_time, estimator_x0, engine, platform, limits) -> PreparedRun:
+    """:func:`prepared_run`'s computation (every check of ``simulate``'s arguments)."""
     if not isinstance(engine, str) or engine not in ENGINES:
         raise ParameterError(f"simulate: engine must be one of {', '.join(ENGINES)}, "
                              f"got {engine!r}")
@@ -140,9 +253,6 @@ def simulate(plant, loop: ClosedLoop, reference, *, duration: float | None = Non
     loss_time = real(loss_time, who="simulate:", name="loss_time", positive=True)
     if not isinstance(stop_on_loss, bool | np.bool_):
         raise ParameterError(f"simulate: stop_on_loss must be true or false, got {stop_on_loss!r}")
-    if rng is not None and not isinstance(rng, np.random.Generator):
-        raise ParameterError(f"simulate: rng must be a numpy.random.Generator "
-                             f"(numpy.random.default_rng(seed)) or None, got {rng!r}")
     travel = float(hi - lo)
     if platform is not None:
         if not (lo < platform <= hi):
@@ -163,46 +273,40 @@ def simulate(plant, loop: ClosedLoop, reference, *, duration: float | None = Non
     refs, dvs, dus = _sampled_signals(loop, reference, steps, Ts, mass, m)
     warnings = _setpoint_warnings(plant, loop, reference, refs, Ts)
     setup = RunSetup(plant=plant, loop=loop, x0=x, est_x0=est_x0, u_init=np.array(op0.u),
-                     refs=refs, dvs=dvs, dus=dus, rng=rng, Ts=Ts, substeps=substeps, ip=ip,
+                     refs=refs, dvs=dvs, dus=dus, Ts=Ts, substeps=substeps, ip=ip,
                      iv=iv, lo=float(lo), hi=float(hi), stop_on_loss=bool(stop_on_loss),
                      loss_steps=max(1, int(round(loss_time / Ts))))
     ready, why = (None, "") if engine == "python" else compiled_plan(plant, loop, method=method)
     if engine == "compiled" and ready is None:
         raise ParameterError(f"simulate: the compiled engine cannot run this loop: {why}")
-    wall0 = _time.perf_counter()
-    kernel_time = None
-    if ready is not None:
-        rec, kernel_time = _run_compiled(setup, ready)
-        path = "compiled-loop"
-    else:
-        rec = _run_python(setup, method)
-        path = "python-loop"
-    T, X, Y, XH, U, R, events, status, contact, solve_times = rec
-    if status == "ok" and contact != 0:
-        status = "stuck-to-coil" if contact < 0 else "levitation-lost"
-    window = (memo(_WINDOWS, (reference, T.size, Ts, limits.settle_time),
-                   lambda: judged_window(T, R, settle_time=limits.settle_time),
-                   same=(reference,))
+    window = (memo(_WINDOWS, (reference, steps, Ts, limits.settle_time),
+                   lambda: judged_window(np.arange(steps) * Ts, refs,
+                                         settle_time=limits.settle_time), same=(reference,))
               if is_pure_reference(reference) else None)
-    verdict = judge(T, X[:, ip], R, U, actuator.u_min, actuator.u_max, travel=travel,
-                    base_status=status, limits=limits, window=window)
-    status = verdict["status"]
-    wall = _time.perf_counter() - wall0
-    diagnostics = getattr(loop.controller, "diagnostics", None)  # MPC: fallback counts
-    return Trajectory(
-        time=T, states=X, measurements=Y, estimates=XH, inputs=U, reference=R,
-        events=tuple(events), status=status, plant=plant.name,
-        state_names=facts.state_names, input_names=facts.input_names,
-        output_names=facts.output_names,
-        position_index=ip, Ts=Ts, u_min=actuator.u_min, u_max=actuator.u_max,
-        solve_times=np.array(solve_times) if solve_times else None,
-        info={"wall_time": wall, "method": method,
-              "substeps": substeps if method == "rk4" else None,
-              "compiled_plant": method == "rk4" and has_kernel(plant), "engine": path,
-              "kernel_time": kernel_time, "verdict": verdict,
-              "controller_diagnostics": diagnostics() if callable(diagnostics) else None,
-              "warnings": warnings},
-    )
+    time = np.arange(steps) * Ts
+    reference_copy = refs.copy()
+    for a in (time, reference_copy):
+        a.setflags(write=False)
+    return PreparedRun(setup=setup, facts=facts, actuator=actuator, travel=travel,
+                       warnings=tuple(warnings),
+                       compiled_plant=method == "rk4" and has_kernel(plant), window=window,
+                       kernel=None if ready is None else _kernel_records(setup, ready),
+                       judged=_judged_records(window, steps, actuator), time=time,
+                       reference=reference_copy)
+
+
+def _judged_records(window, steps: int, actuator) -> tuple:
+    """``PreparedRun.judged``: ``(mask, starts, stops, held, u_min, u_max, lo_tol,
+    hi_tol)`` of the judged window over ``steps`` samples and the actuator's bounds (the
+    kernel's arrays: private, writable), or empty ones without a window."""
+    if window is None:
+        none = np.zeros(0)
+        return (np.zeros(0, dtype=np.bool_), np.zeros(0, dtype=np.int64),
+                np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.bool_), none, none, none,
+                none)
+    u_min, u_max = (np.array(b, dtype=float) for b in (actuator.u_min, actuator.u_max))
+    tol = bound_tolerances(u_min, u_max)
+    return (*(a.copy() for a in window_arrays(window, steps)), u_min, u_max, tol, tol.copy())
 
 
 @dataclass(frozen=True, eq=False)
@@ -218,7 +322,6 @@ class RunSetup:
     refs: np.ndarray
     dvs: np.ndarray
     dus: np.ndarray
-    rng: np.random.Generator | None
     Ts: float
     substeps: int
     ip: int
@@ -381,12 +484,13 @@ def _sampled(fun, times: np.ndarray, what: str) -> np.ndarray:
     return values
 
 
-def _run_python(setup: RunSetup, method: str):
+def _run_python(prep: PreparedRun, rng, method: str):
     """The loop in Python over the controller's ``step`` and the estimator's ``update``; the
-    plant through its compiled kernel when its family has one (RK4), else its own ``f``."""
+    plant through its compiled kernel when its family has one (RK4), else its own ``f``; the
+    sensor noise drawn from ``rng``."""
+    setup = prep.setup
     plant, loop = setup.plant, setup.loop
-    x, est_x0, refs, dvs, dus, rng = (setup.x0, setup.est_x0, setup.refs, setup.dvs, setup.dus,
-                                      setup.rng)
+    x, est_x0, refs, dvs, dus = setup.x0, setup.est_x0, setup.refs, setup.dvs, setup.dus
     Ts, substeps, ip, iv, lo, hi = (setup.Ts, setup.substeps, setup.ip, setup.iv, setup.lo,
                                     setup.hi)
     stop_on_loss, loss_steps = setup.stop_on_loss, setup.loss_steps
@@ -407,7 +511,7 @@ def _run_python(setup: RunSetup, method: str):
     cmd_buf: deque = deque([setup.u_init.copy()] * loop.control_delay)
     u_prev = setup.u_init.copy()
     n_solves = len(getattr(ctrl, "solve_times", []))
-    T, X, Y, U = np.empty(steps), np.empty((steps, n)), np.empty((steps, p)), np.empty((steps, m))
+    X, Y, U = np.empty((steps, n)), np.empty((steps, p)), np.empty((steps, m))
     XH = np.empty((steps, n)) if est is not None else None
     events: list[Event] = []
     contact, since, status, k_end = 0, 0, "ok", steps
@@ -425,7 +529,7 @@ def _run_python(setup: RunSetup, method: str):
         u_cmd = actuator.apply(ctrl.step(measurement, r))
         cmd_buf.append(u_cmd)
         u_applied = cmd_buf.popleft()
-        T[k], X[k], Y[k], U[k] = t, x, y, u_applied
+        X[k], Y[k], U[k] = x, y, u_applied
         u_plant = u_applied + dus[k]
         if method == "rk4" and compiled:
             x_next = x.copy()
@@ -454,8 +558,8 @@ def _run_python(setup: RunSetup, method: str):
     XH = None if XH is None else XH[:k_end]
     # controllers that time their own steps (MPC: the whole step, QP included)
     solve_times = [float(s) for s in getattr(ctrl, "solve_times", [])[n_solves:]]
-    return (T[:k_end], X[:k_end], Y[:k_end], XH, U[:k_end], refs[:k_end], events, status,
-            contact, solve_times)
+    return (prep.time[:k_end], X[:k_end], Y[:k_end], XH, U[:k_end], prep.reference[:k_end],
+            events, status, contact, solve_times)
 
 
 def compiled_plan(plant, loop, *, method: str = "rk4"):
@@ -542,20 +646,11 @@ def _compiled_ready(plant, loop):
     return compiled_plan(plant, loop)[0]
 
 
-def _run_compiled(setup: RunSetup, ready):
-    """One run in the single run's compiled loop (:func:`maglab.sim.one_lane.run_one`: the
-    noise drawn in it from ``setup.rng``); returns the record and the kernel's own time [s]
-    (``Trajectory.info["kernel_time"]``)."""
-    from maglab.sim.compiled_loop import EVENT_CODES
+def _kernel_records(setup: RunSetup, ready) -> tuple:
+    """``PreparedRun.kernel`` of a run the compiled loop can run: ``(kind, inputs, noisy)``."""
     from maglab.sim.kernel_inputs import kernel_inputs
-    from maglab.sim.one_lane import run_one
 
     plant, loop = setup.plant, setup.loop
-    ctrl, est = loop.controller, loop.estimator
-    ctrl.reset()
-    if est is not None:
-        est.reset(setup.est_x0.copy())
-    steps = setup.refs.size
     kind, theta = kernel_spec(plant)
     inputs = kernel_inputs(
         plant, loop, ready, runs=1, refs=setup.refs, dv=setup.dvs[None, :], du=setup.dus,
@@ -563,20 +658,45 @@ def _run_compiled(setup: RunSetup, ready):
         loss_steps=setup.loss_steps, x0=setup.x0, est_x0=setup.est_x0, u_init=setup.u_init,
         theta=theta, lo=setup.lo, hi=setup.hi, record_states=True, record_measurements=True,
         record_positions=False,  # the states hold them
-        copy_signals=False,  # this run's own arrays, which the kernel only reads
-        events=2 * steps + 1)  # at most two events per sample (a release and a contact)
-    noisy = bool(np.any(inputs.sensors.noise_std > 0))
-    if noisy and setup.rng is None:
+        copy_signals=False,  # the setup's own arrays, which the kernel only reads
+        events=0, output_runs=0)  # each run allocates its own outputs
+    return kind, inputs, bool(np.any(inputs.sensors.noise_std > 0))
+
+
+def _run_compiled(prep: PreparedRun, rng):
+    """One run in the single run's compiled loop (:func:`maglab.sim.one_lane.run_one`: the
+    noise drawn in it from ``rng``); returns the record, the kernel's own time [s]
+    (``Trajectory.info["kernel_time"]``) and the verdict's numbers the kernel computed (None
+    without a judged window; valid when the run lasted every sample).
+
+    The controller and the estimator objects are not touched: the kernel runs their linear
+    forms, from the forms' initial states."""
+    from maglab.sim.compiled_loop import EVENT_CODES
+    from maglab.sim.kernel_inputs import loop_outputs
+    from maglab.sim.one_lane import run_one
+
+    setup, (kind, records, noisy) = prep.setup, prep.kernel
+    loop, facts = setup.loop, prep.facts
+    est = loop.estimator
+    if noisy and rng is None:
         raise ParameterError("sensor noise needs an rng (numpy.random.default_rng(seed))")
+    steps = setup.refs.size
+    out = loop_outputs(1, steps, n=facts.n, m=facts.m, p=facts.p, record_states=True,
+                       record_measurements=True, has_estimator=est is not None,
+                       record_positions=False,  # the states hold them
+                       events=2 * steps + 1)  # at most two per sample (a release, a contact)
+    inputs = records._replace(out=out)
+    judged = prep.judged
+    numbers = np.empty(len(COLUMNS) if judged[0].size else 0)
     t0 = _time.perf_counter()
-    run_one(kind, inputs, setup.rng if noisy else _NO_DRAWS, noisy)
+    run_one(kind, inputs, rng if noisy else _NO_DRAWS, noisy, (*judged, numbers))
     kernel_time = _time.perf_counter() - t0
-    out = inputs.out
     k = int(out.k_end[0])
     events = [Event(float(out.ev_t[0, i]), EVENT_CODES[int(out.ev_code[0, i])],
                     "non-finite state" if out.ev_code[0, i] == 9 else "")
               for i in range(out.n_ev[0])]
     status = "diverged" if out.status[0] == 1 else "ok"
-    T = np.arange(k) * setup.Ts
-    return (T, out.X[0, :k], out.Y[0, :k], out.XH[0, :k] if est is not None else None,
-            out.U[0, :k], setup.refs[:k], events, status, int(out.contact[0]), []), kernel_time
+    return (prep.time[:k], out.X[0, :k], out.Y[0, :k],
+            out.XH[0, :k] if est is not None else None, out.U[0, :k], prep.reference[:k],
+            events, status, int(out.contact[0]), []), kernel_time, (numbers if numbers.size
+                                                                     else None)

@@ -204,7 +204,8 @@ def loop_outputs(runs: int, steps: int, *, n: int, m: int, p: int, record_states
                        np.empty((runs, steps if record_states else 0, n)),
                        np.empty((runs, rec_y, p)),
                        np.empty((runs, rec_y if has_estimator else 0, n)),
-                       np.zeros((runs, events)), np.zeros((runs, events), dtype=np.int64),
+                       # the kernels write the events they count (n_ev) and nothing else
+                       np.empty((runs, events)), np.empty((runs, events), dtype=np.int64),
                        *(np.zeros(runs, dtype=np.int64) for _ in range(4)))
 
 

@@ -6,9 +6,11 @@ compares the two on every plant family), written for one lane: the plant's state
 of floats advanced in registers (:func:`maglab.sim.integrate.rk4_contact`), each row of the
 estimator's and the controller's matrix products is summed in a register (not in memory, as
 the lanes' loops over the lanes must), the delay lines' slots are counters (no division per
-sample), the sensor noise is drawn from the run's generator as the loop goes (the same
-numbers, in the same order, as ``rng.standard_normal((steps, p))``; no noise array), and only
-what ``simulate`` returns is recorded (no position trace beside the states).
+sample), the sensor noise is drawn from the run's generator in the kernel (the same
+numbers, in the same order, as ``rng.standard_normal((steps, p))``), only what ``simulate``
+returns is recorded (no position trace beside the states), and the verdict's numbers are
+computed from the records in the same call (:func:`maglab.sim.run_numbers.lane_numbers`: no
+pass of Python and NumPy calls over them after the run).
 """
 
 from __future__ import annotations
@@ -16,6 +18,13 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from maglab.linear.form_kernels import (
+    any_nonzero,
+    controller_output,
+    controller_update,
+    estimate,
+    first_sample,
+)
 from maglab.plants.kernel_api import input_tuple, state_tuple, theta_tuple
 from maglab.plants.state_tuples import get_at
 from maglab.sim.compiled_loop import (
@@ -26,12 +35,9 @@ from maglab.sim.compiled_loop import (
     lane_events,
 )
 from maglab.sim.integrate import rk4_contact
+from maglab.sim.run_numbers import lane_numbers
 
 __all__ = ["run_one"]
-
-#: Samples whose noise is drawn at once (a call per draw in the sample's path would make the
-#: compiler keep the loop's values in memory around it).
-_BLOCK = 64
 
 
 @njit(error_model="numpy")
@@ -52,14 +58,19 @@ def _to_position(v, q, ck, coef, dcoef, unit, xmin, xmax, grid, table):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def run_one(kind, inputs, rng, noisy):
+def run_one(kind, inputs, rng, noisy, judged):
     """Run lane 0 of ``inputs`` (:class:`maglab.sim.kernel_inputs.KernelInputs` of one run)
     over ``inputs.run.ref.size`` samples, writing ``inputs.out`` (``U``, and ``X``, ``Y``,
     ``XH`` when they have samples; ``P`` is not written), as
     :func:`maglab.sim.compiled_loop.run_lanes` does for that lane. The noise is drawn from
     ``rng`` (a ``numpy.random.Generator``) when ``noisy``: ``p`` unit normals per sample, in
-    the outputs' order (``inputs.run.noise`` is not read); a run that stops early draws the
-    rest, so that ``rng`` ends where ``rng.standard_normal((steps, p))`` leaves it.
+    the outputs' order, all before the first sample (``inputs.run.noise`` is not read), so
+    that ``rng`` ends where ``rng.standard_normal((steps, p))`` leaves it.
+
+    ``judged``: ``(mask, starts, stops, held, u_min, u_max, lo_tol, hi_tol, numbers)``, the
+    verdict's judged window and bounds (:func:`maglab.sim.run_numbers.lane_numbers`); when
+    ``numbers`` has entries and the run lasted every sample, the run's numbers are written
+    into it from its records (else it is left as it was).
     """
     pl, se, es, co, ac, ru, out = inputs
     thetas, x0s, lo_a, hi_a, ip, iv = pl
@@ -79,8 +90,9 @@ def run_one(kind, inputs, rng, noisy):
     rec_x = X.shape[1] > 0
     rec_y = Y.shape[1] > 0
     rec_xh = XH.shape[1] > 0
-    has_fc = np.any(Fc != 0.0)
-    has_bs = np.any(Bs != 0.0)
+    has_fc = any_nonzero(Fc)
+    has_bs = any_nonzero(Bs)
+    outputs = np.arange(p)  # the estimator reads every output (its gain is on all of them)
     h = Ts / substeps
     lo, hi = lo_a[0], hi_a[0]
     th = theta_tuple(kind, thetas[0])
@@ -104,7 +116,11 @@ def run_one(kind, inputs, rng, noisy):
     since = np.zeros(1, dtype=np.int64)
     quantized = np.flatnonzero(s_quant > 0)  # the outputs read in steps
     actuated = np.arange(m) if a_quant > 0 else np.arange(0)  # the inputs set in steps
-    draws = np.empty(_BLOCK * p if noisy else 0)
+    # the noise drawn ahead of the loop: a draw in the sample's path (a call on its slow
+    # path) made the compiler keep the loop's values in memory around it
+    draws = np.empty(steps * p if noisy else 0)
+    for i in range(draws.size):
+        draws[i] = rng.standard_normal()
     k_end[0] = steps
     status[0] = 0
     contact[0] = 0
@@ -118,10 +134,7 @@ def run_one(kind, inputs, rng, noisy):
         # passes over the outputs, with the optional steps as loops over the outputs they
         # apply to (a branch on them, LLVM computes both sides and selects: a division on
         # every sample's path); no helper takes the arrays (a call reference-counts each)
-        if noisy and k % _BLOCK == 0:  # the next block's draws, ahead of its samples
-            for i in range(min(_BLOCK, steps - k) * p):
-                draws[i] = rng.standard_normal()
-        row = (k % _BLOCK) * p
+        row = k * p
         for q in range(p):
             v = get_at(x, out_idx[q])
             ck = s_char[q]
@@ -148,17 +161,7 @@ def run_one(kind, inputs, rng, noisy):
         if k >= meas_delay:
             ys = slot + 1 if slot < meas_delay else 0
         if has_est:
-            for i in range(n):
-                acc = ce[i]
-                for q in range(n):
-                    acc += Ae[i, q] * xh[q]
-                for q in range(m):
-                    acc += Be[i, q] * u_prev[q]
-                for q in range(p):
-                    acc += Le[i, q] * ybuf[ys, q]
-                xhn[i] = acc
-            for i in range(n):
-                xh[i] = xhn[i]
+            estimate(Ae, Be, Le, ce, xh, xhn, u_prev, ybuf, ys, outputs)
         # controller input: the true state (0), the estimate (1) or the measurements (2)
         for i in range(nw - 1):
             r = meas_idx[i]
@@ -170,46 +173,16 @@ def run_one(kind, inputs, rng, noisy):
                 wv[i] = ybuf[ys, r] - w0[i]
         wv[nw - 1] = ref[k] - w0[nw - 1]
         if k == 0 and has_fc:  # states set from the first sample
-            for i in range(nc):
-                acc = xc[i]
-                for q in range(nw):
-                    acc += Fc[i, q] * wv[q]
-                xc[i] = acc
+            first_sample(xc, Fc, wv)
+        controller_output(xc, wv, u0c, Cc, Dc, cu_min, cu_max, v_raw, u_sat)
         for i in range(m):
-            acc = u0c[i]
-            for q in range(nc):
-                acc += Cc[i, q] * xc[q]
-            for q in range(nw):
-                acc += Dc[i, q] * wv[q]
-            v_raw[i] = acc
-            u_sat[i] = min(max(acc, cu_min[i]), cu_max[i])
             u[i] = u_sat[i]
         for i in actuated:  # the actuator's quantum, when it has one
             u[i] = np.round(u[i] / a_quant) * a_quant
         for i in range(m):
             u[i] = min(max(u[i], a_min[i]), a_max[i])
-        for i in range(nc):
-            acc = 0.0
-            for q in range(nc):
-                acc += Ac[i, q] * xc[q]
-            if windup[i]:  # conditional integration
-                inc = 0.0
-                for q in range(nw):
-                    inc += Bc[i, q] * wv[q]
-                for q in range(m):
-                    push = Cc[q, i] * inc
-                    if (v_raw[q] > cu_max[q] and push > 0) or (v_raw[q] < cu_min[q] and push < 0):
-                        inc = 0.0
-                acc += inc
-            else:
-                for q in range(nw):
-                    acc += Bc[i, q] * wv[q]
-            if has_bs:
-                for q in range(m):
-                    acc += Bs[i, q] * (u_sat[q] - u0c[q])
-            xcn[i] = acc
-        for i in range(nc):
-            xc[i] = xcn[i]
+        controller_update(xc, xcn, wv, Ac, Bc, Cc, Bs, u0c, windup, has_bs, v_raw, u_sat,
+                          cu_min, cu_max)
         out_slot = in_slot + 1 if in_slot < ctrl_delay else 0
         for i in range(m):
             ubuf[in_slot, i] = u[i]
@@ -242,7 +215,7 @@ def run_one(kind, inputs, rng, noisy):
                        contact, since, stop_on_loss, loss_steps):
             k_end[0] = k
             break
-    if noisy:  # the draws of the samples not run (those of k's block are drawn)
-        drawn = min(steps, (k + _BLOCK - 1) // _BLOCK * _BLOCK)
-        for _ in range((steps - drawn) * p):
-            rng.standard_normal()
+    mask, starts, stops, held, j_min, j_max, lo_tol, hi_tol, numbers = judged
+    if numbers.size > 0 and rec_x and k_end[0] == steps:
+        lane_numbers(X0[:, ip], U0, ref, steps, mask, starts, stops, held, j_min, j_max,
+                     lo_tol, hi_tol, Ts, numbers)

@@ -14,7 +14,7 @@ from numba import njit
 
 import maglab._numba_cache  # noqa: F401 (numba's cache folder, before anything compiles)
 
-__all__ = ["COLUMNS", "run_numbers"]
+__all__ = ["COLUMNS", "run_numbers", "lane_numbers", "window_arrays", "bound_tolerances"]
 
 #: Columns of :func:`run_numbers`, in order.
 COLUMNS = ("length_s", "rms_error", "max_abs_error", "iae", "control_rms",
@@ -22,97 +22,111 @@ COLUMNS = ("length_s", "rms_error", "max_abs_error", "iae", "control_rms",
            "saturation_share", "bang_bang", "judged_samples")
 
 
-@njit(cache=True, nogil=True)
+@njit(nogil=True, error_model="numpy")
+def lane_numbers(P, U, ref, k, mask, starts, stops, held, u_min, u_max, lo_tol, hi_tol, Ts,
+                 out):  # pragma: no cover (compiled)
+    """:data:`COLUMNS` of one run into ``out (len(COLUMNS),)``: positions ``P (N,)`` [m],
+    inputs ``U (N, m)``, reference ``ref (N,)`` [m], ``k`` the samples the run lasted (the
+    metrics' span), the judged window's ``mask (N,)`` and parts (``starts``, ``stops``,
+    ``held``), the input bounds ``u_min``, ``u_max (m,)`` and the tolerances at which an
+    input counts as at a bound in the window; ``Ts`` [s]. :func:`run_numbers` runs it per
+    lane, the single run's loop (:func:`maglab.sim.one_lane.run_one`) on its records."""
+    N = P.size
+    m = U.shape[1]
+    parts = starts.size
+    k = min(k, N)
+    s2 = 0.0
+    mx = 0.0
+    sa = 0.0
+    u2 = 0.0
+    nsat = 0
+    for j in range(k):
+        e = ref[j] - P[j]
+        s2 += e * e
+        a = abs(e)
+        if a > mx:
+            mx = a
+        sa += a
+        sat = False
+        for c in range(m):
+            u = U[j, c]
+            u2 += u * u
+            if u <= u_min[c] + 1e-12 or u >= u_max[c] - 1e-12:
+                sat = True
+        if sat:
+            nsat += 1
+    count = max(k, 1)
+    out[0] = k * Ts
+    out[1] = np.sqrt(s2 / count)
+    out[2] = mx
+    out[3] = sa * Ts
+    out[4] = np.sqrt(u2 / (count * m))
+    out[5] = nsat / count
+    # the judged window (over the whole record: a run that stopped early holds its last
+    # values, and its status is the engine's anyway)
+    tw = 0.0
+    judged = 0
+    wsat = 0
+    lo_hit = 0  # bit c: input c at its lower bound in the window
+    hi_hit = 0
+    for j in range(N):
+        if not mask[j]:
+            continue
+        e = ref[j] - P[j]
+        tw += e * e
+        judged += 1
+        sat = False
+        for c in range(m):
+            u = U[j, c]
+            if u <= u_min[c] + lo_tol[c]:
+                lo_hit |= 1 << c
+                sat = True
+            if u >= u_max[c] - hi_tol[c]:
+                hi_hit |= 1 << c
+                sat = True
+        if sat:
+            wsat += 1
+    both = (lo_hit & hi_hit) != 0
+    osc = 0.0
+    for q in range(parts):  # the second half of each held part: a swing that lasts
+        if not held[q]:
+            continue
+        a = (starts[q] + stops[q]) // 2
+        lo_e = np.inf
+        hi_e = -np.inf
+        for j in range(a, stops[q]):
+            e = ref[j] - P[j]
+            lo_e = min(lo_e, e)
+            hi_e = max(hi_e, e)
+        if stops[q] > a and hi_e - lo_e > osc:
+            osc = hi_e - lo_e
+    final = np.nan
+    if parts > 0 and held[parts - 1]:
+        s = 0.0
+        for j in range(starts[parts - 1], stops[parts - 1]):
+            s += ref[j] - P[j]
+        final = abs(s / (stops[parts - 1] - starts[parts - 1]))
+    out[6] = final
+    out[7] = np.sqrt(tw / judged) if judged else 0.0
+    out[8] = osc
+    out[9] = wsat / judged if judged else 0.0
+    out[10] = 1.0 if both else 0.0
+    out[11] = judged
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
 def _kernel(P, U, ref, k_end, mask, starts, stops, held, u_min, u_max, lo_tol, hi_tol, Ts,
             out):  # pragma: no cover (compiled)
-    L, N = P.shape
-    m = U.shape[2]
-    parts = starts.size
-    lo_hit = np.zeros(m, dtype=np.bool_)
-    hi_hit = np.zeros(m, dtype=np.bool_)
-    for i in range(L):
-        k = min(k_end[i], N)
-        s2 = 0.0
-        mx = 0.0
-        sa = 0.0
-        u2 = 0.0
-        nsat = 0
-        for j in range(k):
-            e = ref[j] - P[i, j]
-            s2 += e * e
-            a = abs(e)
-            if a > mx:
-                mx = a
-            sa += a
-            sat = False
-            for c in range(m):
-                u = U[i, j, c]
-                u2 += u * u
-                if u <= u_min[i, c] + 1e-12 or u >= u_max[i, c] - 1e-12:
-                    sat = True
-            if sat:
-                nsat += 1
-        count = max(k, 1)
-        out[i, 0] = k * Ts
-        out[i, 1] = np.sqrt(s2 / count)
-        out[i, 2] = mx
-        out[i, 3] = sa * Ts
-        out[i, 4] = np.sqrt(u2 / (count * m))
-        out[i, 5] = nsat / count
-        # the judged window (over the whole record: a run that stopped early holds its last
-        # values, and its status is the engine's anyway)
-        tw = 0.0
-        judged = 0
-        wsat = 0
-        for c in range(m):
-            lo_hit[c] = False
-            hi_hit[c] = False
-        for j in range(N):
-            if not mask[j]:
-                continue
-            e = ref[j] - P[i, j]
-            tw += e * e
-            judged += 1
-            sat = False
-            for c in range(m):
-                u = U[i, j, c]
-                if u <= u_min[i, c] + lo_tol[i, c]:
-                    lo_hit[c] = True
-                    sat = True
-                if u >= u_max[i, c] - hi_tol[i, c]:
-                    hi_hit[c] = True
-                    sat = True
-            if sat:
-                wsat += 1
-        both = False
-        for c in range(m):
-            if lo_hit[c] and hi_hit[c]:
-                both = True
-        osc = 0.0
-        for q in range(parts):  # the second half of each held part: a swing that lasts
-            if not held[q]:
-                continue
-            a = (starts[q] + stops[q]) // 2
-            lo_e = np.inf
-            hi_e = -np.inf
-            for j in range(a, stops[q]):
-                e = ref[j] - P[i, j]
-                lo_e = min(lo_e, e)
-                hi_e = max(hi_e, e)
-            if stops[q] > a and hi_e - lo_e > osc:
-                osc = hi_e - lo_e
-        final = np.nan
-        if parts > 0 and held[parts - 1]:
-            s = 0.0
-            for j in range(starts[parts - 1], stops[parts - 1]):
-                s += ref[j] - P[i, j]
-            final = abs(s / (stops[parts - 1] - starts[parts - 1]))
-        out[i, 6] = final
-        out[i, 7] = np.sqrt(tw / judged) if judged else 0.0
-        out[i, 8] = osc
-        out[i, 9] = wsat / judged if judged else 0.0
-        out[i, 10] = 1.0 if both else 0.0
-        out[i, 11] = judged
+    for i in range(P.shape[0]):
+        lane_numbers(P[i], U[i], ref, k_end[i], mask, starts, stops, held, u_min[i], u_max[i],
+                     lo_tol[i], hi_tol[i], Ts, out[i])
+
+
+def bound_tolerances(u_min, u_max) -> np.ndarray:
+    """How near an input must come to a bound ``(..., m)`` to count as at it in the judged
+    window: 1e-9 of the span (of 1 where the span is smaller or unbounded)."""
+    span = np.asarray(u_max, dtype=float) - np.asarray(u_min, dtype=float)
+    return 1e-9 * np.maximum(np.where(np.isfinite(span), np.abs(span), 1.0), 1.0)
 
 
 def run_numbers(window, positions, inputs, reference, u_min, u_max, *, Ts: float,
@@ -133,11 +147,10 @@ def run_numbers(window, positions, inputs, reference, u_min, u_max, *, Ts: float
     m = U.shape[2]
     lo = np.ascontiguousarray(np.broadcast_to(np.asarray(u_min, dtype=float), (L, m)))
     hi = np.ascontiguousarray(np.broadcast_to(np.asarray(u_max, dtype=float), (L, m)))
-    span = hi - lo
-    tol = 1e-9 * np.maximum(np.where(np.isfinite(span), np.abs(span), 1.0), 1.0)
+    tol = bound_tolerances(lo, hi)
     k_end = (np.full(L, N, dtype=np.int64) if lengths is None
              else np.ascontiguousarray(lengths, dtype=np.int64))
-    mask, starts, stops, held = _window_arrays(window, N)
+    mask, starts, stops, held = window_arrays(window, N)
     out = np.empty((L, len(COLUMNS)))
     _kernel(P, U, np.ascontiguousarray(reference, dtype=float)[:N], k_end, mask, starts, stops,
             held, lo, hi, tol, tol, float(Ts), out)
@@ -147,7 +160,7 @@ def run_numbers(window, positions, inputs, reference, u_min, u_max, *, Ts: float
 _WINDOWS: dict = {}
 
 
-def _window_arrays(window, N: int):
+def window_arrays(window, N: int):
     """``(mask, starts, stops, held)`` of the window's parts within ``N`` samples, as the
     kernel reads them; remembered per window object (a run's window is itself remembered per
     reference; the entry holds the window, so its id stays its own; the kernel only reads)."""

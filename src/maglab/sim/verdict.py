@@ -50,7 +50,7 @@ from maglab.sim.run_numbers import COLUMNS, run_numbers
 from maglab.validation import check_record
 
 __all__ = ["VerdictLimits", "DEFAULT_LIMITS", "JudgedWindow", "judged_window", "judge",
-           "judge_runs", "STATUSES", "LOSS_STATUSES", "parse_limits", "describe"]
+           "verdict_of", "judge_runs", "STATUSES", "LOSS_STATUSES", "parse_limits", "describe"]
 
 #: Every status a simulated run can have, the good one first.
 STATUSES = ("ok", "not-tracking", "limit-cycle", "saturated", "levitation-lost",
@@ -201,27 +201,32 @@ def judge_runs(numbers, *, travel, limits: VerdictLimits = DEFAULT_LIMITS) -> li
     ``judged_samples`` and ``limits`` (in metres).
     """
     nums = np.atleast_2d(np.asarray(numbers, dtype=float))
-    col = {name: nums[:, k] for k, name in enumerate(COLUMNS)}
-    travels = np.broadcast_to(np.asarray(travel, dtype=float), (nums.shape[0],))
-    out = []
-    for i in range(nums.shape[0]):
-        lim = limits.in_metres(float(travels[i]))
-        fe = None if np.isnan(col["final_error_m"][i]) else float(col["final_error_m"][i])
-        track, osc = float(col["tracking_error_m"][i]), float(col["oscillation_m"][i])
-        sat, both = float(col["saturation_share"][i]), bool(col["bang_bang"][i])
-        if osc > lim["oscillation_m"] or (sat > lim["saturation_share"] and both):
-            status = "limit-cycle"
-        elif sat > lim["saturation_share"]:
-            status = "saturated"
-        elif track > lim["tracking_error_m"] or (fe is not None
-                                                 and fe > lim["final_error_m"]):
-            status = "not-tracking"
-        else:
-            status = "ok"
-        out.append({"status": status, "final_error_m": fe, "tracking_error_m": track,
-                    "oscillation_m": osc, "saturation_share": sat, "bang_bang": both,
-                    "judged_samples": int(col["judged_samples"][i]), "limits": lim})
-    return out
+    travels = np.broadcast_to(np.asarray(travel, dtype=float), (nums.shape[0],)).tolist()
+    return [_run_verdict(row, limits.in_metres(t)) for row, t in zip(nums.tolist(), travels,
+                                                                       strict=True)]
+
+
+_FINAL, _TRACK, _OSC, _SAT, _BOTH, _JUDGED = (COLUMNS.index(c) for c in (
+    "final_error_m", "tracking_error_m", "oscillation_m", "saturation_share", "bang_bang",
+    "judged_samples"))
+
+
+def _run_verdict(row: list, lim: dict) -> dict:
+    """One run's verdict dict (see :func:`judge_runs`) from its numbers ``row`` (floats, in
+    the order of :data:`~maglab.sim.run_numbers.COLUMNS`) and the limits in metres ``lim``."""
+    fe = None if row[_FINAL] != row[_FINAL] else row[_FINAL]  # NaN: the reference moves
+    track, osc, sat, both = row[_TRACK], row[_OSC], row[_SAT], bool(row[_BOTH])
+    if osc > lim["oscillation_m"] or (sat > lim["saturation_share"] and both):
+        status = "limit-cycle"
+    elif sat > lim["saturation_share"]:
+        status = "saturated"
+    elif track > lim["tracking_error_m"] or (fe is not None and fe > lim["final_error_m"]):
+        status = "not-tracking"
+    else:
+        status = "ok"
+    return {"status": status, "final_error_m": fe, "tracking_error_m": track,
+            "oscillation_m": osc, "saturation_share": sat, "bang_bang": both,
+            "judged_samples": int(row[_JUDGED]), "limits": lim}
 
 
 def judge(time, position, reference, inputs, u_min, u_max, *, travel: float,
@@ -245,7 +250,15 @@ def judge(time, position, reference, inputs, u_min, u_max, *, travel: float,
     if window is None:
         window = judged_window(t, r, settle_time=limits.settle_time)
     numbers = run_numbers(window, z[None, :], np.asarray(inputs)[None], r, u_min, u_max, Ts=Ts)
-    verdict = judge_runs(numbers, travel=travel, limits=limits)[0]
+    return verdict_of(numbers[0], travel=travel, limits=limits, base_status=base_status, Ts=Ts)
+
+
+def verdict_of(numbers, *, travel: float, limits: VerdictLimits, base_status: str,
+               Ts: float) -> dict:
+    """:func:`judge`'s verdict from the run's numbers ``(len(COLUMNS),)``
+    (:func:`maglab.sim.run_numbers.run_numbers` or the single run's loop, which computes
+    them on its records): the engine's ``base_status`` kept when it is not ``ok``."""
+    verdict = _run_verdict(numbers.tolist(), limits.in_metres(travel))
     if base_status != "ok":
         verdict["status"] = base_status
     verdict["window_s"] = verdict.pop("judged_samples") * Ts
