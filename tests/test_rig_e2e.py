@@ -224,6 +224,51 @@ def _finish(proc, timeout=30):
     return proc.returncode, out, err
 
 
+def test_a_controller_loaded_and_redesigned_online_takes_over(shared_rig, tmp_path):
+    """``load_controller`` (a standard design by name) and then ``redesign`` (that design with
+    other options) over the control endpoint: each reply names the sample of its swap, the
+    sidecar records both as controller changes, the command is continuous across each (the
+    integrated states corrected, module docstring of ``rig.stepper``), and the ball is kept at
+    the set point; a redesign option the loaded design does not take is refused by name."""
+    from maglab.rig.tune import ControlClient
+
+    vr = shared_rig
+    proc, address = _host(["--rig", vr.url, "--controller", "pid-antiwindup", "--reference",
+                           "10mm", "--duration", "60s", "--watchdog", "500"], tmp_path)
+    client = ControlClient(address)
+    try:
+        _wait_levitating(client, at=0.010)
+        time.sleep(0.3)
+        loaded = client.call({"op": "load_controller", "name": "lqi"}, timeout=60)
+        assert loaded["ok"], loaded
+        time.sleep(0.5)
+        redesigned = client.call({"op": "redesign", "overrides": {"R": 0.5}}, timeout=60)
+        assert redesigned["ok"], redesigned
+        bad = client.call({"op": "redesign", "overrides": {"kp": -160}}, timeout=60)
+        assert not bad["ok"] and "kp" in bad["error"], bad
+        time.sleep(1.0)
+        stopped = client.call({"op": "stop"})
+        assert stopped["ok"], stopped
+    finally:
+        client.close()
+        code, out, err = _finish(proc)
+    assert code == 130, (out, err)
+    side = json.loads((tmp_path / "run" / "pid_anti_windup-kf.json").read_text())
+    events = side["tuning"]
+    assert [(e["kind"], e["controller"]) for e in events] == [("controller", "lqi"),
+                                                              ("controller", "lqi")]
+    assert events[1]["overrides"] == {"R": 0.5}
+    assert [e["k"] for e in events] == [loaded["k"], redesigned["k"]]
+    d = _rows(tmp_path / "run" / "pid_anti_windup-kf.npz")
+    k, u, valid = d["k"].astype(int), d["u_U1"], d["valid"] > 0
+    for e in events:
+        i = int(np.flatnonzero(k == e["k"])[0])
+        noise = np.std(np.diff(u[i - 300:i - 1]))
+        assert abs(u[i] - u[i - 1]) <= 5 * noise, (e, u[i - 1], u[i], noise)
+    z = d["y_z"][(k > events[1]["k"] + 300) & valid]
+    assert abs(np.mean(z) - 0.010) < 3e-4  # the redesigned LQI holds the set point
+
+
 def test_frozen_host_fires_the_rigs_watchdog(shared_rig, tmp_path):
     from maglab.rig.tune import ControlClient
 

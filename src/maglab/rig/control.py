@@ -439,8 +439,8 @@ class ControlServer(threading.Thread):
                                      "like {\"R\": 0.5}")
             for key, value in overrides.items():
                 _check_finite(value, f"redesign: {key}")
-            ctrl, name = st.build_controller(name=st.design.get("controller"),
-                                             overrides=overrides)
+            # the running design (a load_controller may have replaced the run's first)
+            ctrl, name = st.build_controller(name=st.controller_name, overrides=overrides)
             return Change("controller", ctrl, detail={"controller": name,
                                                       "overrides": overrides})
         if op == "set_reference":

@@ -89,8 +89,13 @@ def run_on_rig(rig_url: str, *, plant, controller: str, estimator: str,
         if not target:
             raise ParameterError("load_controller: give a design file (path) or a name")
         if overrides:  # the standard design of the name, with the page's options on top
-            from maglab.experiments.designs import design_controller
+            from maglab.experiments.designs import CONTROLLER_NAMES, design_controller
 
+            if target not in CONTROLLER_NAMES:
+                raise ParameterError(
+                    f"redesign: the running controller {target!r} is not one of maglab's "
+                    f"standard designs ({', '.join(CONTROLLER_NAMES)}), so it has no options "
+                    "to redesign with; load_controller a standard design by name first")
             new_ctrl = design_controller(target, plant, position=position, **overrides)
             return new_ctrl, target
         new_ctrl, _ = build_designs(plant, controller=target, estimator=estimator,
