@@ -72,7 +72,8 @@ def _print_run(console, run) -> None:
         console.print(f"stopped: {run.stop['reason']} at t = {run.stop['t']:.3f} s")
     for e in run.tuning:
         what = e.get("gains") or e.get("controller") or e.get("reference")
-        console.print(f"tuning at k = {e['k']}: {e['kind']} {json.dumps(what)}")
+        options = f" with {json.dumps(e['overrides'])}" if e.get("overrides") else ""
+        console.print(f"tuning at k = {e['k']}: {e['kind']} {json.dumps(what)}{options}")
     for path in run.files:
         console.print(f"wrote {path}")
 
