@@ -246,6 +246,8 @@ def test_a_controller_loaded_and_redesigned_online_takes_over(shared_rig, tmp_pa
         assert redesigned["ok"], redesigned
         bad = client.call({"op": "redesign", "overrides": {"kp": -160}}, timeout=60)
         assert not bad["ok"] and "kp" in bad["error"], bad
+        hello = client.call({"op": "hello"})  # the running design, and what it can tune
+        assert hello["controller"] == "lqi" and hello["tunable"] == [], hello
         time.sleep(1.0)
         stopped = client.call({"op": "stop"})
         assert stopped["ok"], stopped

@@ -153,7 +153,7 @@ class LoopState:
 
     def hello(self) -> dict:
         return {"rig": self.info.as_dict(), "signals": [s.as_dict() for s in self.info.signals],
-                "period": self.period, "controller": self.design.get("controller"),
+                "period": self.period, "controller": self.controller_name,
                 "estimator": self.design.get("estimator"), "engine": self.design.get("engine"),
                 "tunable": list(self.tunable()),
                 "columns": self.telemetry_columns()}
