@@ -6,6 +6,7 @@ CPU hog on the other core (issue 15, "Speed").
     PYTHONPATH=src .venv/bin/python benchmarks/bench_rig.py --page [--duration 10]
         [--rounds 6] [--engines runtime,c] [--lock /work/notes/bench.lock]
     PYTHONPATH=src .venv/bin/python benchmarks/bench_rig.py --rebuilds 6 [--hogs 2]
+        [--change gains|redesign|load] [--engine c|runtime]
 
 For each design (LQI + KF, MPC + KF) and each condition (quiet; a busy-loop process pinned to
 the core the loop does not use) the script starts ``maglab rig virtual inteco-rig`` as a
@@ -37,7 +38,9 @@ spread and the verdict of an exact permutation test (``benchmarks/bench_ui_loop.
 ``--rebuilds N`` (issue 15, the C engine's online changes): ``maglab rig run --engine c`` (PID
 + KF, a process of its own) against the virtual rig process with ``--hogs`` busy processes at
 the ordinary policy on the loop's core, and N recompiled gain changes (kp -160 / -150, 0.3 s
-apart); for each change, from the request to the swap: the loop's late wake-ups (> 1 ms), the
+apart; ``--change redesign``: an LQI redesigned with R 0.5 / 2, ``--change load``:
+``load_controller`` lqi / pid-antiwindup; ``--engine runtime``: the runtime engine); for each
+change, from the request to the swap: the loop's late wake-ups (> 1 ms), the
 longest one, the missed rows (the most in a row) and the position's range; then the run's end.
 Run it with ``PYTHONPATH`` on another checkout to compare two versions on the same machine.
 """
@@ -242,8 +245,19 @@ def page_comparison(plant, designs: list[str], duration: float, *, rounds: int,
                           n_rounds=rounds, designs=designs, engines=engines, lock=lock)
 
 
-def rebuilds(n_changes: int, hogs: int) -> None:
-    """``--rebuilds`` (module docstring)."""
+#: ``--change``: the run's first controller and the request of change ``i``
+CHANGES = {
+    "gains": ("pid-antiwindup", lambda i: {"op": "set_gains",
+                                           "gains": {"kp": -160 if i % 2 == 0 else -150}}),
+    "redesign": ("lqi", lambda i: {"op": "redesign",
+                                   "overrides": {"R": 0.5 if i % 2 == 0 else 2.0}}),
+    "load": ("pid-antiwindup", lambda i: {"op": "load_controller",
+                                          "name": "lqi" if i % 2 == 0 else "pid-antiwindup"}),
+}
+
+
+def rebuilds(n_changes: int, hogs: int, *, change: str = "gains", engine: str = "c") -> None:
+    """``--rebuilds`` (module docstring): ``change`` one of :data:`CHANGES`, on ``engine``."""
     import tempfile
     from pathlib import Path
 
@@ -254,8 +268,9 @@ def rebuilds(n_changes: int, hogs: int) -> None:
     steal0 = steal_ms(cpu)
     vr = VirtualRigProcess("inteco-rig")
     hog_procs = [subprocess.Popen([sys.executable, "-c", HOG, str(cpu)]) for _ in range(hogs)]
-    cmd = [sys.executable, "-m", "maglab", "rig", "run", "--rig", vr.url, "--engine", "c",
-           "--controller", "pid-antiwindup", "--reference", "10mm", "--duration", "120s",
+    first, request = CHANGES[change]
+    cmd = [sys.executable, "-m", "maglab", "rig", "run", "--rig", vr.url, "--engine", engine,
+           "--controller", first, "--reference", "10mm", "--duration", "120s",
            "--watchdog", "500", "--out", str(out), "--control", "127.0.0.1:0"]
     host = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     try:
@@ -272,8 +287,7 @@ def rebuilds(n_changes: int, hogs: int) -> None:
         for i in range(n_changes):
             t = time.monotonic()
             k_req = client.call({"op": "status"})["k"]
-            a = client.call({"op": "set_gains", "gains": {"kp": -160 if i % 2 == 0 else -150}},
-                            timeout=120)
+            a = client.call(request(i), timeout=120)
             asked.append((k_req, a.get("k"), time.monotonic() - t, a.get("error")))
             if not a.get("ok"):
                 break
@@ -339,6 +353,11 @@ def main() -> None:
     ap.add_argument("--rebuilds", type=int, default=0,
                     help="N recompiled gain changes of the C engine under --hogs on its core")
     ap.add_argument("--hogs", type=int, default=2)
+    ap.add_argument("--change", choices=sorted(CHANGES), default="gains",
+                    help="--rebuilds: what each change is (gains: set_gains on a PID; "
+                         "redesign: LQI's R; load: load_controller lqi / pid-antiwindup)")
+    ap.add_argument("--engine", choices=("c", "runtime"), default="c",
+                    help="--rebuilds: the engine of the run")
     ap.add_argument("--page", action="store_true",
                     help="the loop without and with the live page open in headless Chromium")
     ap.add_argument("--rounds", type=int, default=6, help="--page: interleaved rounds")
@@ -350,7 +369,7 @@ def main() -> None:
     print(f"stall probe (bare SCHED_FIFO loop, 5 s): {probe}; hypervisor steal on cpu "
           f"{_loop_cpu()} {steal_ms(_loop_cpu()) - s0:.0f} ms")
     if args.rebuilds:
-        rebuilds(args.rebuilds, args.hogs)
+        rebuilds(args.rebuilds, args.hogs, change=args.change, engine=args.engine)
         return
     if args.page:
         page_comparison(plant, args.designs.split(","), args.duration, rounds=args.rounds,

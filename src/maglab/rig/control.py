@@ -384,9 +384,12 @@ class ControlServer(threading.Thread):
         the loop on the interpreter lock). A gain change (a copy of the controller with new
         gains: milliseconds) runs at :func:`~maglab.rig.realtime.loading_priority`, so that no
         ordinary process preempts it while it holds the lock (the loop would wait: priority
-        inversion); a design (``load_controller``, ``redesign``: up to seconds of work) at the
-        ordinary policy (:func:`~maglab.rig.realtime.ordinary_priority`; a long real-time job
-        would spend the core's real-time budget). The engine's ``prepare`` then does the slow
+        inversion); a design (``load_controller``, ``redesign``: up to seconds of work) is
+        computed in the run's design worker (:class:`maglab.rig.designer.DesignWorker`, a
+        process of its own: this thread pickles the request and unpickles the controller at
+        ``loading_priority``), the rest at the ordinary policy
+        (:func:`~maglab.rig.realtime.ordinary_priority`; a long real-time job would spend the
+        core's real-time budget). The engine's ``prepare`` then does the slow
         part out of this process (the C engine in its build worker, :mod:`maglab.rig.worker`)
         at ``loading_priority`` too: the thread sleeps on the worker's pipe, and what it does
         in the interpreter (pickling the job, unpickling and loading the library) is short;

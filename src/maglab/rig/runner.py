@@ -20,6 +20,7 @@ from pathlib import Path
 
 from maglab.errors import ParameterError, RigError
 from maglab.linear import equilibrium
+from maglab.rig.designer import DesignWorker
 from maglab.rig.io import open_rig
 from maglab.rig.loop import run_loop
 from maglab.rig.stepper import RUNTIME_ENGINE
@@ -84,27 +85,18 @@ def run_on_rig(rig_url: str, *, plant, controller: str, estimator: str,
     ctrl, est = build_designs(plant, controller=controller, estimator=estimator,
                               position=position)
 
+    designer = None
+
     def rebuild(*, path=None, name=None, overrides=None):
         target = path or name
-        if not target:
-            raise ParameterError("load_controller: give a design file (path) or a name")
-        if overrides:  # the standard design of the name, with the page's options on top
-            from maglab.experiments.designs import CONTROLLER_NAMES, design_controller
-
-            if target not in CONTROLLER_NAMES:
-                raise ParameterError(
-                    f"redesign: the running controller {target!r} is not one of maglab's "
-                    f"standard designs ({', '.join(CONTROLLER_NAMES)}), so it has no options "
-                    "to redesign with; load_controller a standard design by name first")
-            new_ctrl = design_controller(target, plant, position=position, **overrides)
-            return new_ctrl, target
-        new_ctrl, _ = build_designs(plant, controller=target, estimator=estimator,
-                                    position=position)
-        return new_ctrl, target
+        return designer.design(target, overrides), target
 
     op = equilibrium(plant, position=float(ref(0.0)))
     stepper = engine.make(plant, ctrl, est, x0=op.x, u_init=op.u)
     try:
+        if control is not None:  # online changes are designed in a process of their own
+            # (rig.designer), started here, from the main thread, before the loop
+            designer = DesignWorker(plant, estimator=estimator, position=position)
         stepper.warm_up(plant.h(op.x, op.u), float(ref(0.0)))
         rig = open_rig(rig_url, watchdog_periods=watchdog, plant_options=plant_options)
         try:
@@ -114,7 +106,8 @@ def run_on_rig(rig_url: str, *, plant, controller: str, estimator: str,
                       "position": position}
             return run_loop(rig, plant, stepper, ref, duration=duration, out_dir=out,
                             control=control, liftoff=liftoff, design=design,
-                            build_controller=rebuild, limits=limits, realtime=realtime,
+                            build_controller=None if designer is None else rebuild,
+                            limits=limits, realtime=realtime,
                             safety={"host_watchdog": watchdog, **(safety or {})},
                             stem=log_stem(controller, estimator), on_ready=on_ready,
                             console_line=console_line, trace=trace)
@@ -122,6 +115,8 @@ def run_on_rig(rig_url: str, *, plant, controller: str, estimator: str,
             rig.close()
     finally:
         stepper.close()
+        if designer is not None:
+            designer.close()
 
 
 class VirtualRigProcess:
