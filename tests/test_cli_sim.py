@@ -82,6 +82,7 @@ def test_replay_json_and_accuracy(capsys):
     (("simulate", "--duration", "5kg"), "not a time unit"),
     (("simulate", "--plant", "nosuch"), "unknown plant preset"),
     (("simulate", "/nonexistent.toml"), "no such scenario file"),
+    (("simulate", "magnetoshield"), "to run the preset 'magnetoshield', give --plant"),
     (("compare", "--study", "everything"), "--study must be one of"),
     (("compare", "--controllers", "lqr-tracking,wrong"), "unknown controller 'wrong'"),
     (("replay", "/nonexistent.mat"), "no such log file"),

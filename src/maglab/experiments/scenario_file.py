@@ -255,7 +255,11 @@ def load_scenario_file(path) -> ScenarioFile:
 
     path = Path(path)
     if not path.is_file():
-        raise DataFormatError(f"{path}: no such scenario file")
+        from maglab.plants.registry import preset_names
+
+        hint = (f"; to run the preset {path.name!r}, give --plant {path.name}"
+                if str(path) in preset_names() else "")
+        raise DataFormatError(f"{path}: no such scenario file{hint}")
     try:
         doc = tomllib.loads(path.read_text(encoding="utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
