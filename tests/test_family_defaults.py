@@ -13,7 +13,7 @@ from maglab.sim import reference_by_name
 
 
 @pytest.mark.parametrize("preset, reference, estimator", [
-    ("inteco-rig", "stairs", "kf"), ("agh", "stairs", "kf"), ("manna", "500mm", "kf"),
+    ("inteco-rig", "stairs", "kf"), ("agh", "square", "kf"), ("manna", "500mm", "kf"),
     ("magnetoshield", "shield-stairs", "kf"), ("platen", "60mm", "none")])
 def test_each_family_has_a_reference_inside_its_travel(preset, reference, estimator):
     plant = get_plant(preset)

@@ -222,10 +222,18 @@ def test_cli_identify_analyze_simulate(tmp_path, tables, capsys):
     code, text, err = _cli(capsys, "simulate", "--plant-file", out, "--duration", "1s", "--json")
     assert code == 0, err
     s = json.loads(text)
-    # the default lqr-tracking (no integral action, designed at 15 mm) holds the stairs' 10 mm
-    # start 0.52 mm off on this identified rig: "not-tracking" under the 1 % (0.25 mm) final
-    # error limit (the old verdict: ok); it levitates, steady (swing 0.04 mm)
-    assert s["status"] == "not-tracking" and s["engine"] == "python-loop"
+    # the family's standard test (seed 000's square wave about the 15 mm design point): the
+    # default lqr-tracking holds its first level within 0.1 mm on this identified rig
+    assert s["status"] == "ok" and s["engine"] == "python-loop"
+    assert s["verdict"]["final_error_m"] < 1e-4 and s["verdict"]["oscillation_m"] < 2e-4
+    code, text, err = _cli(capsys, "simulate", "--plant-file", out, "--duration", "1s",
+                           "--reference", "stairs", "--json")
+    assert code == 0, err
+    s = json.loads(text)
+    # at the Inteco stairs' 10 mm start, 5 mm off its design point, the same design (no
+    # integral action) holds 0.52 mm off: "not-tracking" under the 1 % (0.25 mm) final error
+    # limit; it levitates, steady (swing 0.04 mm)
+    assert s["status"] == "not-tracking"
     assert 3e-4 < s["verdict"]["final_error_m"] < 1e-3 and s["verdict"]["oscillation_m"] < 2e-4
 
 

@@ -95,3 +95,29 @@ def test_a_cached_preparation_never_skips_a_check():
     assert _prepare(plant, loop, ref, x0=x0) is not _prepare(plant, loop, ref, x0=x0)
     with pytest.raises(ParameterError, match="x0"):
         _prepare(plant, loop, ref, x0=x0[:2])
+
+
+def test_new_gains_and_edited_actuator_bounds_are_never_served_from_the_cache():
+    """A ``set_gains`` between two runs makes a new linear form, and the next run uses it (as
+    the Python engine does); a loop whose actuator holds arrays (unhashable: its owner may
+    edit them in place) is prepared afresh each call, so an edited bound is the one run."""
+    from maglab.sim import Actuator
+
+    plant = get_plant("inteco-rig")
+    ctrl = design_controller("pid-antiwindup", plant)
+    loop = ClosedLoop(controller=ctrl)
+    ref = reference_by_name("step")
+    simulate(plant, loop, ref, duration=0.3)
+    for factor in (1.05, 0.95):
+        ctrl.set_gains(ctrl.kp * factor, ctrl.ki, ctrl.kd)
+        fast = simulate(plant, loop, ref, duration=0.3)
+        slow = simulate(plant, loop, ref, duration=0.3, engine="python")
+        assert fast.info["engine"] == "compiled-loop"
+        np.testing.assert_allclose(fast.inputs, slow.inputs, rtol=0, atol=1e-9)
+    hi = np.array(plant.input_bounds[1], dtype=float).copy()
+    lo = np.array(plant.input_bounds[0], dtype=float).copy()
+    capped = ClosedLoop(controller=ctrl, actuator=Actuator(lo, hi))
+    simulate(plant, capped, ref, duration=0.3)
+    hi[0] = 0.3
+    run = simulate(plant, capped, ref, duration=0.3)
+    assert run.inputs.max() <= 0.3 + 1e-12

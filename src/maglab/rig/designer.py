@@ -11,13 +11,13 @@ a gain change, short and run at ``loading_priority``, none). :class:`DesignWorke
 :func:`design_on_rig` in a build worker (:class:`maglab.rig.worker.BuildWorker`: its own
 interpreter lock, off the loop's core); the builder thread only pickles the request and
 unpickles the controller, at :func:`~maglab.rig.realtime.loading_priority`, and sleeps on the
-worker's pipe meanwhile. A request that cannot be sent is designed in this process, at the
-ordinary policy.
+worker's pipe meanwhile. A request that cannot be sent, and every request after the worker
+died, is designed in this process, at the ordinary policy.
 """
 
 from __future__ import annotations
 
-from maglab.errors import ParameterError
+from maglab.errors import ParameterError, RigError
 from maglab.rig.worker import BuildWorker, NotSendable
 
 __all__ = ["design_on_rig", "DesignWorker"]
@@ -65,12 +65,18 @@ class DesignWorker:
         args = (self.plant, target)
         kwargs = {"estimator": self.estimator, "position": self.position,
                   "overrides": overrides}
-        try:
-            with loading_priority():  # short here: the thread sleeps on the worker's pipe
-                return self._worker.call(design_on_rig, *args, **kwargs)
-        except NotSendable:
-            with ordinary_priority():
-                return design_on_rig(*args, **kwargs)
+        if self._worker is not None:
+            try:
+                with loading_priority():  # short here: the thread sleeps on the worker's pipe
+                    return self._worker.call(design_on_rig, *args, **kwargs)
+            except NotSendable:
+                pass
+            except RigError:  # the worker died: the run's later designs are made here
+                self._worker.close()
+                self._worker = None
+        with ordinary_priority():
+            return design_on_rig(*args, **kwargs)
 
     def close(self) -> None:
-        self._worker.close()
+        if self._worker is not None:
+            self._worker.close()

@@ -114,9 +114,11 @@ def run_on_rig(rig_url: str, *, plant, controller: str, estimator: str,
         finally:
             rig.close()
     finally:
-        stepper.close()
-        if designer is not None:
-            designer.close()
+        try:
+            stepper.close()
+        finally:
+            if designer is not None:
+                designer.close()
 
 
 class VirtualRigProcess:

@@ -208,9 +208,10 @@ _PREPARED: dict = {}
 def prepared_run(plant, loop, reference, *, duration, x0, method, substeps, stop_on_loss,
                  loss_time, estimator_x0, engine, platform, limits) -> PreparedRun:
     """The :class:`PreparedRun` of ``simulate``'s arguments (its checks included: bad ones
-    raise :class:`ParameterError` here). Remembered when every argument is hashable and the
-    reference and the disturbances are maglab's own (frozen) signals, keyed by the plant, the
-    loop and the reference (by identity first), the designs' periods and linear forms, and
+    raise :class:`ParameterError` here). Remembered when every argument is hashable (a loop
+    whose actuator holds arrays is not) and the reference and the disturbances are maglab's
+    own (frozen) signals, keyed by the plant, the loop and the reference (by identity first),
+    the designs' periods and linear forms (the objects, held by the entry), and
     the other arguments with their types (``1`` is not ``True`` to the checks); a repeated
     run then redoes none of it: ``simulate`` spent ~1 ms of Python on a cold heap here."""
     def compute():
@@ -224,13 +225,16 @@ def prepared_run(plant, loop, reference, *, duration, x0, method, substeps, stop
             and all(is_pure_reference(d.signal) for d in loop.disturbances)):
         return compute()  # its checks name what is wrong
     ctrl, est = loop.controller, loop.estimator
-    forms = tuple(id(o.linear_form()) if hasattr(o, "linear_form") else None
+    # the forms themselves (read-only, hashed by identity), held by the entry: an id alone
+    # could be a later form's once the first is freed (a set_gains makes a new one)
+    forms = tuple(o.linear_form() if hasattr(o, "linear_form") else None
                   for o in (ctrl, est) if o is not None)
     typed = tuple((type(v), v) for v in (duration, method, substeps, stop_on_loss, loss_time,
                                          engine, platform))
     key = (plant, loop, reference, limits, getattr(ctrl, "Ts", None),
-           getattr(est, "Ts", None), forms, typed)
-    return memo(_PREPARED, key, compute, same=(plant, loop, reference, limits))
+           getattr(est, "Ts", None), *forms, typed)
+    return memo(_PREPARED, key, compute,
+                same=(plant, loop, reference, limits, *(f for f in forms if f is not None)))
 
 
 def _prepare(plant, loop, reference, *, duration, x0, method, substeps, stop_on_loss,

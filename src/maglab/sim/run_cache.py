@@ -24,7 +24,8 @@ _BY_IDENTITY: dict = {}
 
 
 def memo(table: dict, key, compute, *, same: tuple = ()):
-    """``compute()`` remembered under ``key`` (recomputed when the key is not hashable).
+    """``compute()`` remembered under ``key`` (recomputed when the key is not hashable, also
+    through ``same``: an unhashable object may hold arrays its owner changes in place).
 
     ``same``: entries of the key (a tuple, or the key itself) found by identity first: a
     frozen dataclass (a plant, a reference, a sensor model) hashes all its fields at every
@@ -37,6 +38,10 @@ def memo(table: dict, key, compute, *, same: tuple = ()):
         try:
             return _BY_IDENTITY[fast][1]
         except KeyError:
+            try:
+                hash(key)
+            except TypeError:  # an unhashable part (a loop whose actuator holds arrays):
+                return compute()  # its contents may change between calls, never remembered
             value = memo(table, key, compute)
             if len(_BY_IDENTITY) >= 4 * _LIMIT:
                 _BY_IDENTITY.clear()
