@@ -129,3 +129,22 @@ def test_cli_bad_input_exits_2(capsys):
     assert "loopback only" in capsys.readouterr().err
     assert main(["rig", "virtual", "--fault", "melt@1s", "--pty"]) == 2
     assert "unknown fault" in capsys.readouterr().err
+
+
+def test_a_command_at_a_float64_bound_passes_the_tables_float32_bound():
+    """The signal table's bounds travel as float32: a design clipped at its plant's float64
+    bound (AGH's 4.209169912781995) exceeds the table's 4.2091698646... by 5e-8 and rounds to
+    it on the wire; `rig demo agh` tripped on it at its first saturation. One float32 step
+    past the bound passes, a command beyond that still trips."""
+    hi64 = get_plant("agh").input_bounds[1][0]
+    hi32 = float(np.float32(hi64))
+    assert hi64 > hi32 + 1e-9  # the case: the float64 clip is above the table's bound
+    info = RigInfo(name="t", serial=0, period=1e-3, watchdog_periods=20, signals=(
+        SignalInfo("x1", "m", "measurement", 0.0, 0.025, 0.0, 0.0),
+        SignalInfo("x3", "A", "measurement", 0.0, 3.0, 0.0, 0.0),
+        SignalInfo("u", "1", "command", 0.0, hi32, 0.0, 0.0)))
+    sup = Supervisor(limits_for(get_plant("agh"), info), info, 2e-3)
+    assert sup.check_command([hi64]) is None
+    assert float(np.float32(hi64)) <= hi32  # what the rig receives is inside its range
+    assert sup.check_command([hi32 * (1 + 2.0 ** -21)]) == "command-limit"
+    assert sup.check_command([-1e-6]) == "command-limit"

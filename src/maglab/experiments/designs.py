@@ -158,10 +158,10 @@ _AGH = Recipe(
     kf_G=((0, 0), (1, 0), (0, 1)), kf_Qn=(10.0, 10.0), kf_Rn=(1e-10, 1e-3),
     rst_poles=(0.9, 0.9, 0.9, 0.9), rst_observer=(0.8, 0.8),
     compensator_observer=(0.5, 0.55, 0.6), mpc_horizon=50, mpc_control_horizon=10,
-    # seed 000's test (Figs 6.3, 6.8): a square wave about the design point; the Inteco
-    # rig's stairs (about 10 mm, 5 mm off it) left the RST, started 5 mm from its design
-    # point, limit-cycling at the coil
-    reference="square",
+    # seed 000's test (Fig 6.3): the square wave about the design point, after 1 s there; the
+    # Inteco rig's stairs (about 10 mm, 5 mm off it) left the RST, started 5 mm from its
+    # design point, limit-cycling at the coil
+    reference="agh-square",
 )
 _MANNA = Recipe(
     family="manna", position=0.5, Ts=1e-3, Q=(0.1, 100.0, 1.0), R=0.1, integral_weight=100.0,

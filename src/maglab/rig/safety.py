@@ -114,6 +114,11 @@ class Supervisor:
         self.y_hi = [s.high for s in meas]
         self.u_lo = [s.low for s in info.commands]
         self.u_hi = [s.high for s in info.commands]
+        # the command range as the rig checks it: bounds and commands travel as float32
+        # (docs/rig-protocol.md), so a command at a bound of the design's (float64) clip may
+        # exceed the table's float32 bound by up to one float32 step and still arrive at it
+        self.u_lo_checked = [lo - _float32_slack(lo) for lo in self.u_lo]
+        self.u_hi_checked = [hi + _float32_slack(hi) for hi in self.u_hi]
         self.heat = 0.0
         self.heat_max = 0.0
         self.gap = 0.0
@@ -206,7 +211,7 @@ class Supervisor:
     def check_command(self, u) -> str | None:
         for j in range(len(u)):
             v = u[j]
-            if not math.isfinite(v) or v < self.u_lo[j] - 1e-9 or v > self.u_hi[j] + 1e-9:
+            if not math.isfinite(v) or v < self.u_lo_checked[j] or v > self.u_hi_checked[j]:
                 self.detail = f"command {j} = {v} outside [{self.u_lo[j]}, {self.u_hi[j]}]"
                 return "command-limit"
             if v < self.u_min[j]:  # the command's range while the reading stands still
@@ -221,3 +226,9 @@ class Supervisor:
             self.detail = f"{self.misses} consecutive missed deadlines"
             return "overrun"
         return None
+
+
+def _float32_slack(bound: float) -> float:
+    """How far past ``bound`` a float64 command may be and round to it or inside it in float32
+    (one float32 step of the bound, at least 1e-9; 0 for an infinite bound)."""
+    return max(1e-9, 2.0 ** -23 * abs(bound)) if math.isfinite(bound) else 0.0

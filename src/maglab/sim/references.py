@@ -219,6 +219,12 @@ _FACTORIES = {
     "sine-slow": lambda: SteppedSine(offset=10e-3, amplitude=2e-3, omega=1.0),
     "sine-smooth": lambda: Sine(offset=10e-3, amplitude=2e-3, omega=1.0),
     "square": lambda: Square(offset=15e-3, amplitude=1.5e-3, frequency=0.5, duration=6.0),
+    # the AGH rig's standard test: that square wave (seed 000 Fig 6.3: mean 15 mm, amplitude
+    # 1.5 mm, 0.5 Hz) after 1 s levitating at its mean, the design point (a rig's run starts
+    # there, the ball held until released)
+    "agh-square": lambda: Staircase(levels=tuple(v * 1e-3 for v in (15, 16.5, 13.5, 16.5,
+                                                                     13.5, 16.5, 13.5)),
+                                    dwell=1.0),
     # AutomationShield MagnetoShield_PID.ino: R[] = {14, 13, 14, 15, 14} mm, T = 1000 samples
     # of Ts = 5 ms each
     "shield-stairs": lambda: Staircase(levels=(14e-3, 13e-3, 14e-3, 15e-3, 14e-3), dwell=5.0),
