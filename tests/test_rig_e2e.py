@@ -253,10 +253,8 @@ def test_a_controller_loaded_and_redesigned_online_takes_over(shared_rig, tmp_pa
         assert stopped["ok"], stopped
     finally:
         client.close()
-        code, out, err = _finish(proc)
-    assert code == 130, (out, err)
-    side = json.loads((tmp_path / "run" / "pid_anti_windup-kf.json").read_text())
-    events = side["tuning"]
+        finished = _finish(proc)
+    events = _tuning_after_stop(finished, tmp_path)
     assert [(e["kind"], e["controller"]) for e in events] == [("controller", "lqi"),
                                                               ("controller", "lqi")]
     assert events[1]["overrides"] == {"R": 0.5}
@@ -269,6 +267,14 @@ def test_a_controller_loaded_and_redesigned_online_takes_over(shared_rig, tmp_pa
         assert abs(u[i] - u[i - 1]) <= 5 * noise, (e, u[i - 1], u[i], noise)
     z = d["y_z"][(k > events[1]["k"] + 300) & valid]
     assert abs(np.mean(z) - 0.010) < 3e-4  # the redesigned LQI holds the set point
+
+
+def _tuning_after_stop(finished, tmp_path, stem="pid_anti_windup-kf"):
+    """The tuning events of the sidecar of a run stopped over its endpoint (exit 130);
+    ``finished`` is :func:`_finish`'s ``(code, out, err)``."""
+    code, out, err = finished
+    assert code == 130, (out, err)
+    return json.loads((tmp_path / "run" / f"{stem}.json").read_text())["tuning"]
 
 
 def test_frozen_host_fires_the_rigs_watchdog(shared_rig, tmp_path):
@@ -375,10 +381,8 @@ def test_online_tuning_is_bumpless_and_recorded(shared_rig, tmp_path, capsys):
         assert json.loads(capsys.readouterr().out)["ok"]
     finally:
         client.close()
-        code, out, err = _finish(proc)
-    assert code == 130, (out, err)
-    side = json.loads((tmp_path / "run" / "pid_anti_windup-kf.json").read_text())
-    events = side["tuning"]
+        finished = _finish(proc)
+    events = _tuning_after_stop(finished, tmp_path)
     assert [e["kind"] for e in events] == ["controller", "reference"]
     k_gain = events[0]["k"]
     d = _rows(tmp_path / "run" / "pid_anti_windup-kf.npz")
