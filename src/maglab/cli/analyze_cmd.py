@@ -15,6 +15,7 @@ from maglab.cli.common import (
     JsonOption,
     ModelOption,
     PlantFileOption,
+    PlantOption,
     PresetArgument,
     complex_pairs,
     dump_json,
@@ -22,6 +23,7 @@ from maglab.cli.common import (
     load_plant,
     matrix_rows,
     period,
+    preset_or_plant,
 )
 from maglab.cli.tables import TextTable, print_table
 from maglab.errors import ParameterError
@@ -44,6 +46,7 @@ def register(app: typer.Typer, console: Console) -> None:
     @app.command("analyze")
     def analyze_command(
         preset: PresetArgument = None,
+        plant: PlantOption = None,
         at: Annotated[str, typer.Option("--at", help="Operating position, e.g. 10mm.")] = "10mm",
         Ts: Annotated[str | None, typer.Option("--Ts", help="Sampling period, e.g. 1ms.")] = None,
         method: Annotated[str, typer.Option(help="Discretization: zoh, tustin, euler.")] = "zoh",
@@ -56,8 +59,9 @@ def register(app: typer.Typer, console: Console) -> None:
     ) -> None:
         """Operating point, linearization, poles, controllability, observability and the
         levitation region of PRESET at --at."""
-        run_analyze(preset, at=at, Ts=Ts, method=method, as_json=as_json, out=out, model=model,
-                    coils=coils, I2=I2, console=console, plant_file=plant_file)
+        run_analyze(preset_or_plant(preset, plant), at=at, Ts=Ts, method=method,
+                    as_json=as_json, out=out, model=model, coils=coils, I2=I2, console=console,
+                    plant_file=plant_file)
 
 
 #: The plots of ``--out`` (``PLANT-NAME.png``; the region and the sweep where they apply).

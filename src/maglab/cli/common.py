@@ -16,8 +16,8 @@ from maglab.plants import get_plant
 from maglab.units import parse_quantity
 
 __all__ = ["CoilsOption", "JsonOption", "ModelOption", "PlantFileOption", "PlantOption",
-           "PresetArgument", "PLANT_OPTIONS", "load_plant", "length", "period", "dump_json",
-           "matrix_rows", "complex_pairs"]
+           "PresetArgument", "PLANT_OPTIONS", "load_plant", "preset_or_plant", "length",
+           "period", "dump_json", "matrix_rows", "complex_pairs"]
 
 # ---------------------------------------------------------------- options shared by commands
 #: ``--json``: one JSON object on stdout instead of tables.
@@ -49,6 +49,15 @@ CoilsOption = Annotated[str | None, typer.Option(
 
 #: The options every command that takes a plant accepts (checked by tests/test_cli_options.py).
 PLANT_OPTIONS = ("--json", "--plant-file", "--model", "--coils")
+
+
+def preset_or_plant(preset: str | None, plant: str | None) -> str | None:
+    """The preset of a command that takes it as its argument, also accepted as ``--plant``
+    (as ``simulate`` and ``batch`` take it); both given, they must agree."""
+    if preset is not None and plant is not None and preset != plant:
+        raise ParameterError(f"the preset is given twice, {preset!r} and --plant {plant!r}; "
+                             "give one")
+    return preset if preset is not None else plant
 
 
 def load_plant(preset: str | None, *, model: str | None = None, coils: str | None = None,

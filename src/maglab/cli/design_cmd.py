@@ -34,6 +34,7 @@ from maglab.cli.common import (
     JsonOption,
     ModelOption,
     PlantFileOption,
+    PlantOption,
     PresetArgument,
     complex_pairs,
     dump_json,
@@ -41,6 +42,7 @@ from maglab.cli.common import (
     load_plant,
     matrix_rows,
     period,
+    preset_or_plant,
 )
 from maglab.cli.tables import TextTable, print_table
 from maglab.control.health import design_warnings
@@ -122,6 +124,7 @@ def register(app: typer.Typer, console) -> None:
     def design_command(
         method: Annotated[str, typer.Argument(help=f"One of: {', '.join(METHODS)}.")],
         preset: PresetArgument = None,
+        plant: PlantOption = None,
         at: Annotated[str | None, typer.Option(
             "--at", help="Operating position, e.g. 10mm (default the rig's).")] = None,
         Ts: Annotated[str | None, typer.Option(
@@ -200,7 +203,7 @@ def register(app: typer.Typer, console) -> None:
             outputs=outputs, G=G, u_min=u_min, u_max=u_max, z_min=z_min, z_max=z_max,
             save=save, model=model, coils=coils, I2=I2, plant_file=plant_file,
         )
-        result = run_design(method, preset, at=at, **options)
+        result = run_design(method, preset_or_plant(preset, plant), at=at, **options)
         if result.get("warnings"):
             print("maglab: warning: " + "; ".join(result["warnings"]), file=sys.stderr)
         if as_json:
