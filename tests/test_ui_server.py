@@ -337,3 +337,50 @@ def test_hub_streams_the_ring_to_a_page_shared_or_through_the_endpoint(tmp_path,
         server.close()
     assert rows == list(range(0, 200, 5))
     assert manager.get(info.run_id).status == "ok"
+
+
+def test_a_controller_change_sends_the_pages_the_running_design(tmp_path):
+    """A controller change the loop reports (a tuning event with a ``controller``, from any
+    client's ``load_controller``) makes the page's server ask the loop's ``hello`` again and
+    send every page a ``design`` frame: the running controller and the gains it takes, from
+    which the page rebuilds its gains panel; a reference change sends none."""
+    from maglab.control.pid import PID
+    from maglab.rig.control import ControlServer
+    from maglab.ui.server import Hub, PageOutbox
+
+    state = _loop_state()
+    state.info.as_dict, state.info.signals = (lambda: {"name": "no rig"}), []  # for hello
+    state.stepper.controller = None
+    server = ControlServer("127.0.0.1", 0, state)
+    server.start()
+    manager = RunManager(tmp_path)
+    info = manager.attach(server.address, tmp_path)
+
+    async def watch():
+        hub = Hub(manager, decimation=5, launch=False)
+        box = PageOutbox()
+        hub.pages[1] = box
+        await hub.attach(info.run_id, timeout=10)
+        assert hub.hello["controller"] == "lqi" and hub.hello["tunable"] == []
+        server.post_event({"op": "event", "kind": "tuning", "k": 5, "t": 0.005,
+                           "detail": {"reference": 0.011}})
+        state.controller_name = "pid-antiwindup"  # what the loop sets at the swap
+        state.stepper.controller = PID.__new__(PID)  # a PID runs: its gains are tunable
+        server.post_event({"op": "event", "kind": "tuning", "k": 9, "t": 0.009,
+                           "detail": {"controller": "pid-antiwindup"}})
+        frames = []
+        while not any(f["type"] == "design" for f in frames):
+            frames += [json.loads(t) for t in await asyncio.wait_for(box.take(), 10)]
+        await hub._close_clients()
+        return hub, frames
+
+    try:
+        hub, frames = asyncio.run(watch())
+    finally:
+        server.close()
+    designs = [f for f in frames if f["type"] == "design"]
+    assert designs == [{"type": "design", "run": info.run_id, "controller": "pid-antiwindup",
+                        "tunable": ["kp", "ki", "kd"]}]
+    assert hub.hello["controller"] == "pid-antiwindup"
+    kinds = [f.get("kind") for f in frames if f["type"] == "event"]
+    assert kinds == ["tuning", "tuning"]

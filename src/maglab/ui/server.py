@@ -145,6 +145,7 @@ class Hub:
         self.last_status: dict = {}
         self.pages: dict[int, PageOutbox] = {}
         self.events: list[dict] = []
+        self._tasks: set = set()  # the design refreshes running (held until done)
         self.samples_seen = 0
         self.stream = ""  # "shared" (the ring mapped here) or "socket (why)": see the module
         self._ring: tuple | None = None  # (RingReader, pick, scale, decimation)
@@ -276,6 +277,27 @@ class Hub:
                 await self._stop_pump(last=True)
                 self.manager.mark_ended(run_id, str(msg.get("status", "ended")))
             await self.broadcast({"type": kind, **{k: v for k, v in msg.items() if k != "op"}})
+            if msg.get("kind") == "tuning" and "controller" in (msg.get("detail") or {}):
+                # another design runs (a load_controller from any client): its own request,
+                # not this reader's (the reader delivers the answer)
+                self._tasks.add(task := asyncio.create_task(self._refresh_design(run_id)))
+                task.add_done_callback(self._tasks.discard)
+
+    async def _refresh_design(self, run_id: str) -> None:
+        """After a change of controller: the running design's name and the gains it takes
+        (the loop's ``hello`` again) to every page, as a ``design`` frame: the page rebuilds
+        its gains panel from it (the first ``hello`` was the run's first design's)."""
+        commands = self.commands
+        if commands is None or run_id != self.run_id:
+            return
+        try:
+            hello = await commands.request("hello")
+        except ControlError:  # the run ended meanwhile
+            return
+        design = {"controller": hello.get("controller"), "tunable": hello.get("tunable", [])}
+        if self.hello is not None:
+            self.hello = {**self.hello, **design}
+        await self.broadcast({"type": "design", "run": run_id, **design})
 
     # ------------------------------------------------------------------ page side
     async def broadcast(self, frame: dict) -> None:

@@ -220,6 +220,13 @@
         if (f.trip && !S.trip) { S.trip = f.trip; stampTrip(); }
         refreshRuns();
         break;
+      case "design":  // another controller runs: its gains panel (a load_controller)
+        if (f.run === S.run && S.hello) {
+          S.hello.controller = f.controller; S.hello.tunable = f.tunable;
+          buildGains(f.tunable);
+          message("the loop runs " + f.controller, "info");
+        }
+        break;
       case "runs":
         renderRuns(f.runs);
         break;
