@@ -224,12 +224,13 @@ def _finish(proc, timeout=30):
     return proc.returncode, out, err
 
 
-def test_a_controller_loaded_and_redesigned_online_takes_over(shared_rig, tmp_path):
+def test_a_controller_loaded_and_redesigned_online_takes_over(shared_rig, tmp_path, capsys):
     """``load_controller`` (a standard design by name) and then ``redesign`` (that design with
-    other options) over the control endpoint: each reply names the sample of its swap, the
-    sidecar records both as controller changes, the command is continuous across each (the
-    integrated states corrected, module docstring of ``rig.stepper``), and the ball is kept at
-    the set point; a redesign option the loaded design does not take is refused by name."""
+    other options, from ``maglab rig tune --redesign``) over the control endpoint: each reply
+    names the sample of its swap, the sidecar records both as controller changes, the command
+    is continuous across each (the integrated states corrected, module docstring of
+    ``rig.stepper``), and the ball is kept at the set point; a redesign option the loaded
+    design does not take is refused by name."""
     from maglab.rig.tune import ControlClient
 
     vr = shared_rig
@@ -242,7 +243,11 @@ def test_a_controller_loaded_and_redesigned_online_takes_over(shared_rig, tmp_pa
         loaded = client.call({"op": "load_controller", "name": "lqi"}, timeout=60)
         assert loaded["ok"], loaded
         time.sleep(0.5)
-        redesigned = client.call({"op": "redesign", "overrides": {"R": 0.5}}, timeout=60)
+        from maglab.cli.main import main  # `maglab rig tune ADDR --redesign R=0.5`
+
+        capsys.readouterr()
+        assert main(["rig", "tune", address, "--redesign", "R=0.5", "--json"]) == 0
+        redesigned = json.loads(capsys.readouterr().out)
         assert redesigned["ok"], redesigned
         bad = client.call({"op": "redesign", "overrides": {"kp": -160}}, timeout=60)
         assert not bad["ok"] and "kp" in bad["error"], bad

@@ -127,6 +127,10 @@ def test_cli_bad_input_exits_2(capsys):
     assert "unknown controller 'nope'" in capsys.readouterr().err
     assert main(["rig", "tune", "10.0.0.1:7700", "--stop"]) == 2
     assert "loopback only" in capsys.readouterr().err
+    assert main(["rig", "tune", "127.0.0.1:9", "--redesign", "R"]) == 2
+    assert "--redesign 'R': expected NAME=VALUE" in capsys.readouterr().err
+    assert main(["rig", "tune", "127.0.0.1:9", "--redesign", "R=1", "--stop"]) == 2
+    assert "exactly one of" in capsys.readouterr().err
     assert main(["rig", "virtual", "--fault", "melt@1s", "--pty"]) == 2
     assert "unknown fault" in capsys.readouterr().err
 

@@ -269,16 +269,19 @@ def register(app: typer.Typer, console) -> None:
         set_: Annotated[list[str] | None, typer.Option("--set", help="Gain, e.g. kp=-160.")
                         ] = None,
         controller: Annotated[str | None, typer.Option(help="Switch to this design.")] = None,
+        redesign: Annotated[list[str] | None, typer.Option(
+            "--redesign", help="The running design again with this option, e.g. R=0.5, "
+            "Q=[25000,0,0.16] or horizon=30 (the value as JSON, else a string).")] = None,
         stop: Annotated[bool, typer.Option("--stop", help="Safe stop of the run.")] = False,
         as_json: Annotated[bool, typer.Option("--json", help="JSON on stdout.")] = False,
     ) -> None:
         """Change a running loop's reference, gains or design, or stop it."""
         from maglab.rig.tune import request
 
-        chosen = [x for x in (reference, set_, controller, stop or None) if x]
+        chosen = [x for x in (reference, set_, controller, redesign, stop or None) if x]
         if len(chosen) != 1:
             raise ParameterError("rig tune: give exactly one of --reference, --set, "
-                                 "--controller, --stop")
+                                 "--controller, --redesign, --stop")
         if reference is not None:
             msg = {"op": "set_reference", "value": length(reference, name="--reference")}
         elif set_:
@@ -293,6 +296,8 @@ def register(app: typer.Typer, console) -> None:
                 if not sep:
                     raise ParameterError(f"--set {item!r}: expected NAME=NUMBER")
             msg = {"op": "set_gains", "gains": gains}
+        elif redesign:
+            msg = {"op": "redesign", "overrides": _design_options(redesign)}
         elif controller is not None:
             key = "path" if controller.endswith(".toml") else "name"
             target = str(Path(controller).resolve()) if key == "path" else controller
@@ -444,3 +449,18 @@ def _start_page(control: str, folder, host: str, port: int, label: str):
         proc.kill()
         raise ParameterError(f"rig run --ui: the page did not start (got {url!r})")
     return proc, url
+
+
+def _design_options(items: list[str]) -> dict:
+    """``--redesign NAME=VALUE`` items as the ``redesign`` request's options: each value as
+    JSON when it is (``0.5``, ``[25000, 0, 0.16]``, ``30``), else the string (``osqp``)."""
+    options = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep or not name.strip() or not value.strip():
+            raise ParameterError(f"--redesign {item!r}: expected NAME=VALUE, e.g. R=0.5")
+        try:
+            options[name.strip()] = json.loads(value)
+        except ValueError:
+            options[name.strip()] = value.strip()
+    return options
