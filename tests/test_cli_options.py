@@ -194,9 +194,9 @@ def test_a_bad_model_or_coils_value_names_the_option(capsys, command):
 
 
 def test_design_and_analyze_take_the_preset_as_plant_too(capsys):
-    """``design`` and ``analyze`` take their preset as an argument, and also as ``--plant``
-    (as ``simulate`` and ``batch`` do): the same result; two different ones are refused in one
-    line."""
+    """``design``, ``analyze`` and ``zones`` take their preset as an argument, and also as
+    ``--plant`` (as ``simulate`` and ``batch`` do): the same result; two different ones are
+    refused in one line."""
     outputs = []
     for args in (["design", "lqi", "agh", "--json"], ["design", "lqi", "--plant", "agh", "--json"],
                  ["analyze", "magnetoshield", "--at", "14mm", "--json"],
@@ -204,6 +204,8 @@ def test_design_and_analyze_take_the_preset_as_plant_too(capsys):
         assert main(args) == 0
         outputs.append(json.loads(capsys.readouterr().out))
     assert outputs[0] == outputs[1] and outputs[2] == outputs[3]
+    assert main(["zones", "magnetoshield", "--plant", "agh"]) == 2  # zones takes it too
+    assert "given twice, 'magnetoshield' and --plant 'agh'" in capsys.readouterr().err
     assert main(["design", "lqi", "agh", "--plant", "manna"]) == 2
     err = capsys.readouterr().err
     assert "given twice, 'agh' and --plant 'manna'" in err and len(err.strip().splitlines()) == 1

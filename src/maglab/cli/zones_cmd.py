@@ -11,10 +11,12 @@ from maglab.cli.common import (
     JsonOption,
     ModelOption,
     PlantFileOption,
+    PlantOption,
     dump_json,
     length,
     load_plant,
     period,
+    preset_or_plant,
 )
 from maglab.cli.tables import TextTable, print_table
 from maglab.errors import ParameterError
@@ -28,6 +30,7 @@ def register(app: typer.Typer, console) -> None:
         preset: Annotated[str | None, typer.Argument(
             help="Plant preset (default agh, the rig of Table 6.1); omit with --plant-file.")
         ] = None,
+        plant: PlantOption = None,
         controllers: Annotated[str | None, typer.Option(
             help="Comma-separated design names; default pid,compensator,rst on agh, the "
                  "rig's designs on inteco.")] = None,
@@ -59,9 +62,9 @@ def register(app: typer.Typer, console) -> None:
         """Largest offset from the operating point each design survives, by bisection
         (seed 000 Table 6.1: PID +-1.5 mm, compensator with integration +-3.5 mm, RST +-5 mm
         measured on the thesis's rig)."""
-        run_zones(preset, controllers=controllers, at=at, estimator=estimator,
-                  sensors=sensors, mode=mode, duration=duration, tolerance=tolerance,
-                  window=window, scan_step=scan_step, resolution=resolution, seed=seed, Ts=Ts,
+        run_zones(preset_or_plant(preset, plant), controllers=controllers, at=at,
+                  estimator=estimator, sensors=sensors, mode=mode, duration=duration,
+                  tolerance=tolerance, window=window, scan_step=scan_step, resolution=resolution, seed=seed, Ts=Ts,
                   as_json=as_json,
                   model=model, coils=coils, plant_file=plant_file, console=console)
 
