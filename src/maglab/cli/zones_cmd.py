@@ -64,9 +64,9 @@ def register(app: typer.Typer, console) -> None:
         measured on the thesis's rig)."""
         run_zones(preset_or_plant(preset, plant), controllers=controllers, at=at,
                   estimator=estimator, sensors=sensors, mode=mode, duration=duration,
-                  tolerance=tolerance, window=window, scan_step=scan_step, resolution=resolution, seed=seed, Ts=Ts,
-                  as_json=as_json,
-                  model=model, coils=coils, plant_file=plant_file, console=console)
+                  tolerance=tolerance, window=window, scan_step=scan_step,
+                  resolution=resolution, seed=seed, Ts=Ts, as_json=as_json, model=model,
+                  coils=coils, plant_file=plant_file, console=console)
 
 
 def _recovers(row) -> str:
