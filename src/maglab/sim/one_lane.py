@@ -133,7 +133,8 @@ def run_one(kind, inputs, rng, noisy, judged):
         # sensors, then the measurement delay: the reading of sample max(k - delay, 0). In
         # passes over the outputs, with the optional steps as loops over the outputs they
         # apply to (a branch on them, LLVM computes both sides and selects: a division on
-        # every sample's path); no helper takes the arrays (a call reference-counts each)
+        # every sample's path); no call in the sample's path takes arrays (a call
+        # reference-counts each; the form kernels are inlined by LLVM)
         row = k * p
         for q in range(p):
             v = get_at(x, out_idx[q])
