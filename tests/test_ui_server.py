@@ -185,6 +185,34 @@ def _loop_state():
     return state
 
 
+def _served_loop(tmp_path, *, shared: bool = True):
+    """A control endpoint over :func:`_loop_state` (started; ``shared=False``: as where the
+    loop's process has no shared memory) and a run manager attached to it: ``(state, server,
+    manager, info)``."""
+    from maglab.rig.control import ControlServer
+
+    state = _loop_state()
+    state.info.as_dict, state.info.signals = (lambda: {"name": "no rig"}), []  # for hello
+    state.stepper.controller = None
+    server = ControlServer("127.0.0.1", 0, state)
+    if not shared:
+        server.shared, server.shared_error = None, "no memfd here"
+    server.start()
+    manager = RunManager(tmp_path)
+    return state, server, manager, manager.attach(server.address, tmp_path)
+
+
+async def _page_of(manager, info):
+    """A hub attached to the run ``info`` with one page's outbox: ``(hub, box)``."""
+    from maglab.ui.server import Hub, PageOutbox
+
+    hub = Hub(manager, decimation=5, launch=False)
+    box = PageOutbox()
+    hub.pages[1] = box
+    await hub.attach(info.run_id, timeout=10)
+    return hub, box
+
+
 def test_block_stream_carries_the_same_samples_as_the_lines():
     """``subscribe`` with ``format: block``: the decimated rows as the telemetry columns,
     float64 in base64, equal to the one-line-per-sample format's values; with ``format:
@@ -293,24 +321,10 @@ def test_hub_streams_the_ring_to_a_page_shared_or_through_the_endpoint(tmp_path,
 
     import numpy as np
 
-    from maglab.rig.control import ControlServer
-    from maglab.ui.server import Hub, PageOutbox
-
-    state = _loop_state()
-    state.info.as_dict, state.info.signals = (lambda: {"name": "no rig"}), []  # for hello
-    state.stepper.controller = None
-    server = ControlServer("127.0.0.1", 0, state)
-    if route == "socket":  # as where the loop's process has no shared memory
-        server.shared, server.shared_error = None, "no memfd here"
-    server.start()
-    manager = RunManager(tmp_path)
-    info = manager.attach(server.address, tmp_path)
+    state, server, manager, info = _served_loop(tmp_path, shared=route == "shared")
 
     async def watch():
-        hub = Hub(manager, decimation=5, launch=False)
-        box = PageOutbox()
-        hub.pages[1] = box
-        await hub.attach(info.run_id, timeout=10)
+        hub, box = await _page_of(manager, info)
         assert hub.stream.startswith(route)
         for k in range(200):
             row = state.ring.row()
@@ -345,22 +359,10 @@ def test_a_controller_change_sends_the_pages_the_running_design(tmp_path):
     send every page a ``design`` frame: the running controller and the gains it takes, from
     which the page rebuilds its gains panel; a reference change sends none."""
     from maglab.control.pid import PID
-    from maglab.rig.control import ControlServer
-    from maglab.ui.server import Hub, PageOutbox
-
-    state = _loop_state()
-    state.info.as_dict, state.info.signals = (lambda: {"name": "no rig"}), []  # for hello
-    state.stepper.controller = None
-    server = ControlServer("127.0.0.1", 0, state)
-    server.start()
-    manager = RunManager(tmp_path)
-    info = manager.attach(server.address, tmp_path)
+    state, server, manager, info = _served_loop(tmp_path)
 
     async def watch():
-        hub = Hub(manager, decimation=5, launch=False)
-        box = PageOutbox()
-        hub.pages[1] = box
-        await hub.attach(info.run_id, timeout=10)
+        hub, box = await _page_of(manager, info)
         assert hub.hello["controller"] == "lqi" and hub.hello["tunable"] == []
         server.post_event({"op": "event", "kind": "tuning", "k": 5, "t": 0.005,
                            "detail": {"reference": 0.011}})
