@@ -283,11 +283,11 @@ def _prepare(plant, loop, reference, *, duration, x0, method, substeps, stop_on_
     ready, why = (None, "") if engine == "python" else compiled_plan(plant, loop, method=method)
     if engine == "compiled" and ready is None:
         raise ParameterError(f"simulate: the compiled engine cannot run this loop: {why}")
-    window = (memo(_WINDOWS, (reference, steps, Ts, limits.settle_time),
-                   lambda: judged_window(np.arange(steps) * Ts, refs,
-                                         settle_time=limits.settle_time), same=(reference,))
-              if is_pure_reference(reference) else None)
     time = np.arange(steps) * Ts
+    window = (memo(_WINDOWS, (reference, steps, Ts, limits.settle_time),
+                   lambda: judged_window(time, refs, settle_time=limits.settle_time),
+                   same=(reference,))
+              if is_pure_reference(reference) else None)
     reference_copy = refs.copy()
     for a in (time, reference_copy):
         a.setflags(write=False)
@@ -309,8 +309,8 @@ def _judged_records(window, steps: int, actuator) -> tuple:
                 np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.bool_), none, none, none,
                 none)
     u_min, u_max = (np.array(b, dtype=float) for b in (actuator.u_min, actuator.u_max))
-    tol = bound_tolerances(u_min, u_max)
-    return (*(a.copy() for a in window_arrays(window, steps)), u_min, u_max, tol, tol.copy())
+    tol = bound_tolerances(u_min, u_max)  # the same at both bounds (the kernel only reads)
+    return (*(a.copy() for a in window_arrays(window, steps)), u_min, u_max, tol, tol)
 
 
 @dataclass(frozen=True, eq=False)
