@@ -35,7 +35,11 @@ trajectories must agree to the accuracy of each integrator:
     ratio to it is printed (issue 12: at most 1.2x), with the Python time of ``simulate``
     around its kernel (``Trajectory.info["kernel_time"]``); and the same pairs in the thread's
     own CPU time (``--cpu-pairs``, best of them: on a loaded machine wall time includes the
-    waits for a core).
+    waits for a core);
+(e) maglab ``simulate(engine="specialised")``: the same kernel compiled with this loop's
+    sizes and options as constants, as the limit is written for them (checked equal to (a)
+    to the last bit; its compile, or its load from numba's cache, before the timing), with
+    its ratio to the limit in the same pairs.
 Also printed: python-control's own cost per sample (an update that returns its state), the
 floor under any update function run by ``input_output_response``; maglab's error with one
 RK4 sub-step; and the same run through the kernel prototyped in ``bench_sim_batch.py`` (the
@@ -106,9 +110,14 @@ class Problem:
         self.u_lo, self.u_hi = plant.input_bounds
         self.theta = _theta(plant)
 
-    def simulate(self, substeps: int = SUBSTEPS, method: str = "rk4"):
+    def simulate(self, substeps: int = SUBSTEPS, method: str = "rk4", engine: str = "auto"):
         return simulate(self.plant, self.loop, self.reference, duration=self.duration,
-                        rng=np.random.default_rng(self.seed), substeps=substeps, method=method)
+                        rng=np.random.default_rng(self.seed), substeps=substeps, method=method,
+                        engine=engine)
+
+    def simulate_specialised(self):
+        """``simulate(engine="specialised")``: the kernel compiled for this loop's shape."""
+        return self.simulate(engine="specialised")
 
 
 class PyLoop:
@@ -422,6 +431,12 @@ def main() -> None:
     z_two = pb.simulate(substeps=2).position
     z_proto = run_prototype(pb)
     proto_dev = float(np.max(np.abs(z_proto - first.position)))
+    t_special_first = time.perf_counter()
+    special = pb.simulate_specialised()  # compile / load its kernel outside the timing
+    t_special_first = time.perf_counter() - t_special_first
+    assert special.info["engine"] == "specialised-loop"
+    special_dev = max(float(np.max(np.abs(getattr(special, f) - getattr(first, f))))
+                      for f in ("states", "measurements", "estimates", "inputs"))
     limit = run_limit(pb)  # compile / load it outside the timing
     limit_dev = max(float(np.max(np.abs(a - b))) for a, b in zip(
         limit, (first.states, first.measurements, first.estimates, first.inputs), strict=True))
@@ -445,6 +460,7 @@ def main() -> None:
     # each ratio is taken against maglab's median of the same round
     ours_t, peer_t, ratios, results = [], {n: [] for n, _ in peers}, {n: [] for n, _ in peers}, {}
     proto_t, limit_t, limit_ratio, setup_t = [], [], [], []
+    special_t, special_ratio = [], []
     z_ours = first.position
     for _ in range(args.rounds):
         round_t = []
@@ -456,6 +472,9 @@ def main() -> None:
             t_lim = timed(lambda: run_limit(pb))[0]
             limit_t.append(t_lim)
             limit_ratio.append(t / t_lim)
+            t_special = timed(pb.simulate_specialised)[0]
+            special_t.append(t_special)
+            special_ratio.append(t_special / t_lim)
             proto_t.append(timed(lambda: run_prototype(pb))[0])
         ours_t += round_t
         for name, fn in peers:
@@ -483,6 +502,8 @@ def main() -> None:
         overhead = name.startswith("python-control's own")
         line(name, float(np.median(peer_t[name])), med[name],
              None if overhead else results[name])
+    line("maglab simulate, engine='specialised'", float(np.median(special_t)),
+         t_ours / float(np.median(special_t)), special.position)
     t_limit = float(np.median(limit_t))
     line(f"hand-written numba loop (the limit), RK4 x{SUBSTEPS}", t_limit, t_limit / t_ours,
          limit[0][:, 0])
@@ -495,22 +516,26 @@ def main() -> None:
           f"of the pairs; target <= 1.2x); limit equals simulate to {limit_dev:.1e} (states, "
           f"readings, estimates, inputs); maglab's Python around its kernel "
           f"{np.median(setup_t) * 1e3:.2f} ms a call")
+    print(f"maglab engine='specialised' / limit, end to end: {np.median(special_ratio):.2f}x "
+          f"(median of the pairs); equals simulate to {special_dev:.1e}; its kernel compiled "
+          f"or loaded from the cache in {t_special_first:.2f} s before the timing")
     # the same pairs in the thread's own CPU time (time.thread_time): on a loaded machine the
     # wall times above include the time the process waited for a core; this does not
-    cpu_ours, cpu_limit = [], []
+    cpu = {"auto": [], "specialised": [], "limit": []}
     for _ in range(args.cpu_pairs):
-        gc.collect()
-        c0 = time.thread_time()
-        pb.simulate()
-        cpu_ours.append(time.thread_time() - c0)
-        gc.collect()
-        c0 = time.thread_time()
-        run_limit(pb)
-        cpu_limit.append(time.thread_time() - c0)
-    print(f"thread CPU time, best of {args.cpu_pairs} pairs: maglab {min(cpu_ours) * 1e3:.2f} ms, "
-          f"hand-written limit {min(cpu_limit) * 1e3:.2f} ms, maglab / limit "
-          f"{min(cpu_ours) / min(cpu_limit):.2f}x (median of the pairs "
-          f"{np.median(np.array(cpu_ours) / np.array(cpu_limit)):.2f}x)")
+        for name, fn in (("auto", pb.simulate), ("specialised", pb.simulate_specialised),
+                         ("limit", lambda: run_limit(pb))):
+            gc.collect()
+            c0 = time.thread_time()
+            fn()
+            cpu[name].append(time.thread_time() - c0)
+    cpu_limit = np.array(cpu["limit"])
+    for name in ("auto", "specialised"):
+        ours = np.array(cpu[name])
+        print(f"thread CPU time, best of {args.cpu_pairs} pairs: maglab engine={name!r} "
+              f"{ours.min() * 1e3:.2f} ms, hand-written limit {cpu_limit.min() * 1e3:.2f} ms, "
+              f"maglab / limit {ours.min() / cpu_limit.min():.2f}x (median of the pairs "
+              f"{np.median(ours / cpu_limit):.2f}x; target <= 1.2x)")
     ivp = [n for n, _ in peers if n.startswith("solve_ivp")]
     accurate = [n for n in ivp if np.max(np.abs(results[n] - z_ref)) <= 1e-8]
     if accurate:

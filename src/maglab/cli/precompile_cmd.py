@@ -26,11 +26,15 @@ __all__ = ["register", "precompile_tasks", "run_precompile"]
 #: One preset of each plant family that has a compiled kernel (the kernels are specialised
 #: per family; every preset of a family shares them).
 KERNEL_PRESETS = ("inteco-rig", "agh", "manna", "magnetoshield")
+#: The presets whose default loop's specialised single-run kernel is compiled (one per loop
+#: shape, ``simulate --engine specialised``): the two ``tests/test_sim_specialised.py`` runs.
+SPECIALISED_PRESETS = ("inteco-rig", "magnetoshield")
 
 
 def precompile_tasks() -> list[tuple[str, list[str]]]:
     """``(name, argv)`` of every task, longest first (measured cold: the nonlinear laws with
-    the EKF, NMPC, the linear MPC, then the loops, the Python loop with the UKF, the rig's step)."""
+    the EKF, NMPC, the linear MPC, then the loops, their specialised forms, the Python loop
+    with the UKF, the rig's step)."""
     tasks: list[tuple[str, list[str]]] = []
     short = ["--duration", "0.02s", "--json"]
     for p in KERNEL_PRESETS:  # the flat laws, the model inversion and the EKF step
@@ -46,6 +50,9 @@ def precompile_tasks() -> list[tuple[str, list[str]]]:
                                         *short]))
         tasks.append((f"batch/{p}", ["batch", "--plant", p, "--runs", "2", "--no-progress",
                                      *short]))
+    for p in SPECIALISED_PRESETS:  # the default loop's specialised kernel (the suite's)
+        tasks.append((f"specialised/{p}", ["simulate", "--plant", p, "--engine",
+                                           "specialised", *short]))
     for p in KERNEL_PRESETS:  # the Python loop's compiled RK4 and the UKF's sigma points
         tasks.append((f"python-ukf/{p}", ["simulate", "--plant", p, "--engine", "python",
                                           "--estimator", "ukf", *short]))

@@ -18,6 +18,7 @@ from maglab.experiments.designs import design_controller, design_estimator, reci
 from maglab.linear import equilibrium
 from maglab.plants import get_plant
 from maglab.sim import ClosedLoop, Trajectory, default_sensors, reference_by_name, simulate
+from maglab.sim.engine import ENGINES
 from maglab.sim.verdict import DEFAULT_LIMITS, VerdictLimits
 
 __all__ = ["ENGINES", "Scenario", "RunResult", "load_scenario", "build_plant", "build_loop",
@@ -66,7 +67,7 @@ class Scenario:
     model, coils : str | None
         Inteco plant options.
     engine : str
-        ``"auto"``, ``"python"`` or ``"compiled"`` (:func:`maglab.sim.simulate`).
+        One of :data:`ENGINES` (:func:`maglab.sim.simulate`'s).
     """
 
     plant: str = "inteco-rig"
@@ -223,7 +224,6 @@ class RunResult:
                 "events": [e.as_dict() for e in self.trajectory.events]}
 
 
-ENGINES = ("auto", "python", "compiled")
 
 
 def engine_option(engine: str) -> dict:

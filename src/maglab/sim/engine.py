@@ -48,8 +48,9 @@ __all__ = ["ClosedLoop", "simulate", "compiled_plan", "SIM_METHODS", "ENGINES"]
 
 SIM_METHODS = ("rk4", "adaptive")
 #: ``simulate(engine=...)``: the compiled loop when it can run the loop ("auto"), always
-#: (an error naming why it cannot), or the Python loop over ``step``/``update``.
-ENGINES = ("auto", "python", "compiled")
+#: (an error naming why it cannot), the compiled loop specialised to the loop's sizes and
+#: options (the same, compiled per loop), or the Python loop over ``step``/``update``.
+ENGINES = ("auto", "python", "compiled", "specialised")
 
 
 @dataclass(frozen=True)
@@ -115,11 +116,15 @@ def simulate(plant, loop: ClosedLoop, reference, *, duration: float | None = Non
     platform : float, optional
         A support under the ball at this position [m] (the rig's adjustable platform, on which
         its logged runs start); default the plant's own floor.
-    engine : {"auto", "python", "compiled"}
+    engine : {"auto", "python", "compiled", "specialised"}
         ``"compiled"`` runs the whole loop in numba (needs ``linear_form()`` on the controller
         and estimator, a built-in plant and sensors whose characteristic, if any, is a
         PolynomialPositionSensor or a HallPositionSensor);
-        ``"auto"`` uses it when possible. Both give the same run.
+        ``"auto"`` uses it when possible. ``"specialised"`` runs the same compiled loop
+        compiled for this loop's sizes and options (:func:`maglab.sim.one_lane.
+        specialised_run_one`): ~15% faster a run, for many runs of one loop; a new loop's
+        first run compiles it (~10 s, then kept in numba's disk cache). All give the same
+        run.
     limits : VerdictLimits
         What an ``ok`` run must meet (:mod:`maglab.sim.verdict`): ``Trajectory.status`` is
         the verdict, ``Trajectory.info["verdict"]`` its numbers and limits.
@@ -136,7 +141,7 @@ def simulate(plant, loop: ClosedLoop, reference, *, duration: float | None = Non
     kernel_time = numbers = None
     if prep.kernel is not None:
         rec, kernel_time, numbers = _run_compiled(prep, rng)
-        path = "compiled-loop"
+        path = "specialised-loop" if engine == "specialised" else "compiled-loop"
     else:
         rec = _run_python(prep, rng, method)
         path = "python-loop"
@@ -281,8 +286,8 @@ def _prepare(plant, loop, reference, *, duration, x0, method, substeps, stop_on_
                      iv=iv, lo=float(lo), hi=float(hi), stop_on_loss=bool(stop_on_loss),
                      loss_steps=max(1, int(round(loss_time / Ts))))
     ready, why = (None, "") if engine == "python" else compiled_plan(plant, loop, method=method)
-    if engine == "compiled" and ready is None:
-        raise ParameterError(f"simulate: the compiled engine cannot run this loop: {why}")
+    if engine in ("compiled", "specialised") and ready is None:
+        raise ParameterError(f"simulate: the {engine} engine cannot run this loop: {why}")
     time = np.arange(steps) * Ts
     window = (memo(_WINDOWS, (reference, steps, Ts, limits.settle_time),
                    lambda: judged_window(time, refs, settle_time=limits.settle_time),
@@ -294,7 +299,8 @@ def _prepare(plant, loop, reference, *, duration, x0, method, substeps, stop_on_
     return PreparedRun(setup=setup, facts=facts, actuator=actuator, travel=travel,
                        warnings=tuple(warnings),
                        compiled_plant=method == "rk4" and has_kernel(plant), window=window,
-                       kernel=None if ready is None else _kernel_records(setup, ready),
+                       kernel=None if ready is None else _kernel_records(
+                           setup, ready, specialised=engine == "specialised"),
                        judged=_judged_records(window, steps, actuator), time=time,
                        reference=reference_copy)
 
@@ -650,9 +656,12 @@ def _compiled_ready(plant, loop):
     return compiled_plan(plant, loop)[0]
 
 
-def _kernel_records(setup: RunSetup, ready) -> tuple:
-    """``PreparedRun.kernel`` of a run the compiled loop can run: ``(kind, inputs, noisy)``."""
+def _kernel_records(setup: RunSetup, ready, *, specialised: bool) -> tuple:
+    """``PreparedRun.kernel`` of a run the compiled loop can run: ``(kind, inputs, noisy,
+    run)``, ``run`` the loop's kernel (:func:`maglab.sim.one_lane.run_one`, or with
+    ``specialised`` the one compiled for its :func:`~maglab.sim.one_lane.loop_shape`)."""
     from maglab.sim.kernel_inputs import kernel_inputs
+    from maglab.sim.one_lane import loop_shape, run_one, specialised_run_one
 
     plant, loop = setup.plant, setup.loop
     kind, theta = kernel_spec(plant)
@@ -664,36 +673,38 @@ def _kernel_records(setup: RunSetup, ready) -> tuple:
         record_positions=False,  # the states hold them
         copy_signals=False,  # the setup's own arrays, which the kernel only reads
         events=0, output_runs=0)  # each run allocates its own outputs
-    return kind, inputs, bool(np.any(inputs.sensors.noise_std > 0))
+    noisy = bool(np.any(inputs.sensors.noise_std > 0))
+    if not specialised:
+        return kind, inputs, noisy, run_one
+    # the shape of the records a run gives the kernel (its own outputs: states, readings and
+    # the estimates when there is an estimator)
+    facts = plant_facts(plant)
+    probe = inputs._replace(out=_run_outputs(1, facts, loop.estimator is not None))
+    shape = loop_shape(probe, noisy)
+    return kind, inputs, noisy, specialised_run_one(
+        shape, tuple(int(i) for i in inputs.sensors.out_idx))
 
 
 def _run_compiled(prep: PreparedRun, rng):
-    """One run in the single run's compiled loop (:func:`maglab.sim.one_lane.run_one`: the
-    noise drawn in it from ``rng``); returns the record, the kernel's own time [s]
-    (``Trajectory.info["kernel_time"]``) and the verdict's numbers the kernel computed (None
-    without a judged window; valid when the run lasted every sample).
+    """One run in the single run's compiled loop (:func:`maglab.sim.one_lane.run_one`, or
+    its specialised form: the noise drawn in it from ``rng``); returns the record, the
+    kernel's own time [s] (``Trajectory.info["kernel_time"]``) and the verdict's numbers the
+    kernel computed (None without a judged window; valid when the run lasted every sample).
 
     The controller and the estimator objects are not touched: the kernel runs their linear
     forms, from the forms' initial states."""
     from maglab.sim.compiled_loop import EVENT_CODES
-    from maglab.sim.kernel_inputs import loop_outputs
-    from maglab.sim.one_lane import run_one
 
-    setup, (kind, records, noisy) = prep.setup, prep.kernel
-    loop, facts = setup.loop, prep.facts
-    est = loop.estimator
+    setup, (kind, records, noisy, run) = prep.setup, prep.kernel
+    est = setup.loop.estimator
     if noisy and rng is None:
         raise ParameterError("sensor noise needs an rng (numpy.random.default_rng(seed))")
-    steps = setup.refs.size
-    out = loop_outputs(1, steps, n=facts.n, m=facts.m, p=facts.p, record_states=True,
-                       record_measurements=True, has_estimator=est is not None,
-                       record_positions=False,  # the states hold them
-                       events=2 * steps + 1)  # at most two per sample (a release, a contact)
+    out = _run_outputs(setup.refs.size, prep.facts, est is not None)
     inputs = records._replace(out=out)
     judged = prep.judged
     numbers = np.empty(len(COLUMNS) if judged[0].size else 0)
     t0 = _time.perf_counter()
-    run_one(kind, inputs, rng if noisy else _NO_DRAWS, noisy, (*judged, numbers))
+    run(kind, inputs, rng if noisy else _NO_DRAWS, noisy, (*judged, numbers))
     kernel_time = _time.perf_counter() - t0
     k = int(out.k_end[0])
     events = [Event(float(out.ev_t[0, i]), EVENT_CODES[int(out.ev_code[0, i])],
@@ -704,3 +715,14 @@ def _run_compiled(prep: PreparedRun, rng):
             out.XH[0, :k] if est is not None else None, out.U[0, :k], prep.reference[:k],
             events, status, int(out.contact[0]), []), kernel_time, (numbers if numbers.size
                                                                      else None)
+
+
+def _run_outputs(steps: int, facts, has_estimator: bool):
+    """A single run's output records over ``steps`` samples: the states, readings, inputs
+    and (``has_estimator``) estimates, and room for its events."""
+    from maglab.sim.kernel_inputs import loop_outputs
+
+    return loop_outputs(1, steps, n=facts.n, m=facts.m, p=facts.p, record_states=True,
+                        record_measurements=True, has_estimator=has_estimator,
+                        record_positions=False,  # the states hold them
+                        events=2 * steps + 1)  # at most two per sample (a release, a contact)

@@ -15,6 +15,10 @@ pass of Python and NumPy calls over them after the run).
 
 from __future__ import annotations
 
+import hashlib
+import types
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit
 
@@ -37,7 +41,7 @@ from maglab.sim.compiled_loop import (
 from maglab.sim.integrate import rk4_contact
 from maglab.sim.run_numbers import lane_numbers
 
-__all__ = ["run_one"]
+__all__ = ["run_one", "LoopShape", "GENERAL", "loop_shape", "specialised_run_one"]
 
 
 @njit(error_model="numpy")
@@ -57,6 +61,67 @@ def _to_position(v, q, ck, coef, dcoef, unit, xmin, xmax, grid, table):
     return _hall_position(v, q, coef, xmin, xmax)
 
 
+class LoopShape(NamedTuple):
+    """The sizes and options of a loop's kernel records that :func:`run_one` branches on, as
+    ints (flags 0 or 1): in :data:`GENERAL` all -1 (read from the records at run time), and
+    in a specialised ``run_one`` (:func:`specialised_run_one`) the loop's own values,
+    compile-time constants there (LLVM unrolls the small matrix products and drops the
+    options the loop has not)."""
+
+    n: int  #: plant states
+    p: int  #: outputs (sensors)
+    m: int  #: plant inputs
+    nw: int  #: controller signals (its measured signals and the reference)
+    nc: int  #: controller states
+    substeps: int  #: RK4 steps per sample
+    ip: int  #: the position's state index
+    iv: int  #: the velocity's state index
+    meas_delay: int  #: samples of measurement delay
+    ctrl_delay: int  #: samples of control delay
+    has_est: int  #: an estimator runs
+    meas_src: int  #: the controller reads the state (0), the estimate (1) or the outputs (2)
+    noisy: int  #: the sensors draw noise
+    has_fc: int  #: controller states set from the first sample (``Fc`` nonzero)
+    has_bs: int  #: back-calculation (``Bs`` nonzero)
+    rec_x: int  #: states recorded
+    rec_y: int  #: measurements recorded
+    rec_xh: int  #: estimates recorded
+    char: int  #: the characteristic code of every output, -1 when they differ
+    quantized: int  #: some output is read in steps
+    act_quant: int  #: the actuator sets its inputs in steps
+
+
+#: the shape of the general ``run_one``: everything read at run time
+GENERAL = LoopShape(*(-1,) * len(LoopShape._fields))
+#: ``run_one``'s compile-time constants (a specialised one has its loop's; module globals are
+#: constants to numba): its shape, and the state index each output reads (with a fixed ``p``)
+SHAPE = GENERAL
+OUTPUTS = (0,)
+
+
+@njit(inline="always")
+def _fixed(constant, value):
+    """``constant``, or ``value`` when it is -1 (read at run time)."""
+    return value if constant < 0 else constant
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def loop_shape(inputs, noisy):
+    """The :class:`LoopShape` of the kernel records ``inputs`` (one run) and ``noisy``."""
+    pl, se, co, ac, out = inputs.plant, inputs.sensors, inputs.controller, inputs.actuator, \
+        inputs.out
+    char = se.char_kind[0] if se.char_kind.size > 0 else 0
+    for ck in se.char_kind:
+        if ck != char:
+            char = -1
+    return LoopShape(pl.x0.shape[1], se.out_idx.size, ac.u_init.shape[1], co.w0.size,
+                     co.xc0.size, inputs.run.substeps, pl.ip, pl.iv, se.delay, ac.delay,
+                     int(inputs.estimator.on), co.source, int(noisy), int(any_nonzero(co.Fc)),
+                     int(any_nonzero(co.Bs)), int(out.X.shape[1] > 0), int(out.Y.shape[1] > 0),
+                     int(out.XH.shape[1] > 0), char, int(np.any(se.quantum > 0)),
+                     int(ac.quantum > 0))
+
+
 @njit(cache=True, nogil=True, error_model="numpy")
 def run_one(kind, inputs, rng, noisy, judged):
     """Run lane 0 of ``inputs`` (:class:`maglab.sim.kernel_inputs.KernelInputs` of one run)
@@ -73,36 +138,49 @@ def run_one(kind, inputs, rng, noisy, judged):
     into it from its records (else it is left as it was).
     """
     pl, se, es, co, ac, ru, out = inputs
-    thetas, x0s, lo_a, hi_a, ip, iv = pl
+    thetas, x0s, lo_a, hi_a, _ip, _iv = pl
     (out_idx, stds, s_quant, s_low, s_high, s_char, s_coef, s_dcoef, s_unit, s_xmin, s_xmax,
-     s_grid, s_table, meas_delay) = se
-    has_est, xh0s, Ae, Be, Le, ce = es
-    meas_src, meas_idx, Ac, Bc, Cc, Dc, w0, u0c, xc0, Bs, Fc, windup, cu_min, cu_max = co
-    a_min_a, a_max_a, a_quant, ctrl_delay, u_inits = ac
-    _noise, ref, dv, du, Ts, substeps, stop_on_loss, loss_steps = ru
+     s_grid, s_table, _meas_delay) = se
+    _has_est, xh0s, Ae, Be, Le, ce = es
+    _meas_src, meas_idx, Ac, Bc, Cc, Dc, w0, u0c, xc0, Bs, Fc, windup, cu_min, cu_max = co
+    a_min_a, a_max_a, a_quant, _ctrl_delay, u_inits = ac
+    _noise, ref, dv, du, Ts, _substeps, stop_on_loss, loss_steps = ru
     _P, U, X, Y, XH, ev_t, ev_code, k_end, status, contact, n_ev = out
-    n = x0s.shape[1]
-    p = out_idx.size
-    m = u_inits.shape[1]
-    nw = w0.size
-    nc = xc0.size
+    # the sizes and options: SHAPE's constants in a specialised kernel, else the records'
+    at = loop_shape(inputs, noisy)
+    n, p, m = _fixed(SHAPE.n, at.n), _fixed(SHAPE.p, at.p), _fixed(SHAPE.m, at.m)
+    nw, nc = _fixed(SHAPE.nw, at.nw), _fixed(SHAPE.nc, at.nc)
+    substeps = _fixed(SHAPE.substeps, at.substeps)
+    ip, iv = _fixed(SHAPE.ip, at.ip), _fixed(SHAPE.iv, at.iv)
+    meas_delay = _fixed(SHAPE.meas_delay, at.meas_delay)
+    ctrl_delay = _fixed(SHAPE.ctrl_delay, at.ctrl_delay)
+    has_est = _fixed(SHAPE.has_est, at.has_est) > 0
+    meas_src = _fixed(SHAPE.meas_src, at.meas_src)
+    noisy = _fixed(SHAPE.noisy, at.noisy) > 0
+    has_fc = _fixed(SHAPE.has_fc, at.has_fc) > 0
+    has_bs = _fixed(SHAPE.has_bs, at.has_bs) > 0
+    rec_x = _fixed(SHAPE.rec_x, at.rec_x) > 0
+    rec_y = _fixed(SHAPE.rec_y, at.rec_y) > 0
+    rec_xh = _fixed(SHAPE.rec_xh, at.rec_xh) > 0
+    act_quant = _fixed(SHAPE.act_quant, at.act_quant) > 0
     steps = ref.size
-    rec_x = X.shape[1] > 0
-    rec_y = Y.shape[1] > 0
-    rec_xh = XH.shape[1] > 0
-    has_fc = any_nonzero(Fc)
-    has_bs = any_nonzero(Bs)
     outputs = np.arange(p)  # the estimator reads every output (its gain is on all of them)
     h = Ts / substeps
     lo, hi = lo_a[0], hi_a[0]
     th = theta_tuple(kind, thetas[0])
     x = state_tuple(kind, x0s[0])
     U0, X0, Y0, XH0, a_min, a_max = U[0], X[0], Y[0], XH[0], a_min_a[0], a_max_a[0]
-    xh = xh0s[0].copy()
+    xh = np.empty(n)  # sized by n (a constant in a specialised kernel: loops unrolled)
+    for i in range(n):
+        xh[i] = xh0s[0, i]
     xhn = np.empty(n)
-    xc = xc0.copy()
+    xc = np.empty(nc)
+    for i in range(nc):
+        xc[i] = xc0[i]
     xcn = np.empty(nc)
-    u_prev = u_inits[0].copy()
+    u_prev = np.empty(m)
+    for i in range(m):
+        u_prev[i] = u_inits[0, i]
     ybuf = np.zeros((meas_delay + 1, p))
     ubuf = np.empty((ctrl_delay + 1, m))
     for q in range(ctrl_delay + 1):
@@ -115,7 +193,7 @@ def run_one(kind, inputs, rng, noisy, judged):
     up = np.empty(m)
     since = np.zeros(1, dtype=np.int64)
     quantized = np.flatnonzero(s_quant > 0)  # the outputs read in steps
-    actuated = np.arange(m) if a_quant > 0 else np.arange(0)  # the inputs set in steps
+    actuated = np.arange(m) if act_quant else np.arange(0)  # the inputs set in steps
     # the noise drawn ahead of the loop: a draw in the sample's path (a call on its slow
     # path) made the compiler keep the loop's values in memory around it
     draws = np.empty(steps * p if noisy else 0)
@@ -137,19 +215,20 @@ def run_one(kind, inputs, rng, noisy, judged):
         # reference-counts each; the form kernels are inlined by LLVM)
         row = k * p
         for q in range(p):
-            v = get_at(x, out_idx[q])
-            ck = s_char[q]
+            v = get_at(x, out_idx[q] if SHAPE.p < 0 else OUTPUTS[q])
+            ck = s_char[q] if SHAPE.char < 0 else SHAPE.char
             if ck != 0:  # through the characteristic: noise and steps in volts
                 v = _to_volts(v, q, ck, s_coef, s_xmin, s_xmax, s_unit)
             if noisy:
                 v += draws[row + q] * stds[q]
             ybuf[slot, q] = v
-        for q in quantized:
-            qq = s_quant[q]
-            ybuf[slot, q] = np.round(ybuf[slot, q] / qq) * qq
+        if SHAPE.quantized != 0:  # (the general kernel loops over the quantized ones)
+            for q in quantized:
+                qq = s_quant[q]
+                ybuf[slot, q] = np.round(ybuf[slot, q] / qq) * qq
         for q in range(p):
             v = ybuf[slot, q]
-            ck = s_char[q]
+            ck = s_char[q] if SHAPE.char < 0 else SHAPE.char
             if ck != 0:
                 v = _to_position(v, q, ck, s_coef, s_dcoef, s_unit, s_xmin, s_xmax, s_grid,
                                  s_table)
@@ -220,3 +299,27 @@ def run_one(kind, inputs, rng, noisy, judged):
     if numbers.size > 0 and rec_x and k_end[0] == steps:
         lane_numbers(X0[:, ip], U0, ref, steps, mask, starts, stops, held, j_min, j_max,
                      lo_tol, hi_tol, Ts, numbers)
+
+
+_SPECIALISED: dict = {}
+
+
+def specialised_run_one(shape: LoopShape, outputs: tuple[int, ...]):
+    """:func:`run_one` compiled with ``shape`` (a :func:`loop_shape`) and ``outputs`` (the
+    state index each output reads) as constants: the same source and operations (the same
+    run, to the last bit; ``tests/test_sim_specialised.py``), its matrix products unrolled
+    and the options its loop has not compiled out (the 10 s LQI + KF run's kernel took
+    2.00 ms against the general one's 2.44 ms, ``benchmarks/bench_sim.py``). One compile per
+    shape (about 10 s, as long as the general one's), kept in numba's disk cache under a
+    name of its own (``run_one_<hash of the shape>``) and in this process."""
+    key = (LoopShape(*(int(v) for v in shape)), tuple(int(i) for i in outputs))
+    found = _SPECIALISED.get(key)
+    if found is not None:
+        return found
+    base = run_one.py_func
+    constants = dict(base.__globals__, SHAPE=key[0], OUTPUTS=key[1])
+    py = types.FunctionType(base.__code__, constants, base.__name__, base.__defaults__)
+    py.__qualname__ = "run_one_" + hashlib.sha256(repr(key).encode()).hexdigest()[:16]
+    py.__doc__ = base.__doc__
+    _SPECIALISED[key] = compiled = njit(cache=True, nogil=True, error_model="numpy")(py)
+    return compiled

@@ -40,21 +40,43 @@ def lane_numbers(P, U, ref, k, mask, starts, stops, held, u_min, u_max, lo_tol, 
     sa = 0.0
     u2 = 0.0
     nsat = 0
-    for j in range(k):
+    # the judged window (over the whole record: a run that stopped early holds its last
+    # values, and its status is the engine's anyway), in the same pass
+    tw = 0.0
+    judged = 0
+    wsat = 0
+    lo_hit = 0  # bit c: input c at its lower bound in the window
+    hi_hit = 0
+    for j in range(N):
         e = ref[j] - P[j]
-        s2 += e * e
-        a = abs(e)
-        if a > mx:
-            mx = a
-        sa += a
-        sat = False
-        for c in range(m):
-            u = U[j, c]
-            u2 += u * u
-            if u <= u_min[c] + 1e-12 or u >= u_max[c] - 1e-12:
-                sat = True
-        if sat:
-            nsat += 1
+        if j < k:
+            s2 += e * e
+            a = abs(e)
+            if a > mx:
+                mx = a
+            sa += a
+            sat = False
+            for c in range(m):
+                u = U[j, c]
+                u2 += u * u
+                if u <= u_min[c] + 1e-12 or u >= u_max[c] - 1e-12:
+                    sat = True
+            if sat:
+                nsat += 1
+        if mask[j]:
+            tw += e * e
+            judged += 1
+            sat = False
+            for c in range(m):
+                u = U[j, c]
+                if u <= u_min[c] + lo_tol[c]:
+                    lo_hit |= 1 << c
+                    sat = True
+                if u >= u_max[c] - hi_tol[c]:
+                    hi_hit |= 1 << c
+                    sat = True
+            if sat:
+                wsat += 1
     count = max(k, 1)
     out[0] = k * Ts
     out[1] = np.sqrt(s2 / count)
@@ -62,30 +84,6 @@ def lane_numbers(P, U, ref, k, mask, starts, stops, held, u_min, u_max, lo_tol, 
     out[3] = sa * Ts
     out[4] = np.sqrt(u2 / (count * m))
     out[5] = nsat / count
-    # the judged window (over the whole record: a run that stopped early holds its last
-    # values, and its status is the engine's anyway)
-    tw = 0.0
-    judged = 0
-    wsat = 0
-    lo_hit = 0  # bit c: input c at its lower bound in the window
-    hi_hit = 0
-    for j in range(N):
-        if not mask[j]:
-            continue
-        e = ref[j] - P[j]
-        tw += e * e
-        judged += 1
-        sat = False
-        for c in range(m):
-            u = U[j, c]
-            if u <= u_min[c] + lo_tol[c]:
-                lo_hit |= 1 << c
-                sat = True
-            if u >= u_max[c] - hi_tol[c]:
-                hi_hit |= 1 << c
-                sat = True
-        if sat:
-            wsat += 1
     both = (lo_hit & hi_hit) != 0
     osc = 0.0
     for q in range(parts):  # the second half of each held part: a swing that lasts
