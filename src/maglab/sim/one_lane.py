@@ -89,6 +89,8 @@ class LoopShape(NamedTuple):
     char: int  #: the characteristic code of every output, -1 when they differ
     quantized: int  #: some output is read in steps
     act_quant: int  #: the actuator sets its inputs in steps
+    pushed: int  #: a force disturbance acts (``dv`` nonzero)
+    offset: int  #: an input disturbance acts (``du`` nonzero)
 
 
 #: the shape of the general ``run_one``: everything read at run time
@@ -119,7 +121,8 @@ def loop_shape(inputs, noisy):
                      int(inputs.estimator.on), co.source, int(noisy), int(any_nonzero(co.Fc)),
                      int(any_nonzero(co.Bs)), int(out.X.shape[1] > 0), int(out.Y.shape[1] > 0),
                      int(out.XH.shape[1] > 0), char, int(np.any(se.quantum > 0)),
-                     int(ac.quantum > 0))
+                     int(ac.quantum > 0), int(any_nonzero(inputs.run.dv)),
+                     int(any_nonzero(inputs.run.du)))
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -267,7 +270,7 @@ def run_one(kind, inputs, rng, noisy, judged):
         for i in range(m):
             ubuf[in_slot, i] = u[i]
             ua = ubuf[out_slot, i] if ctrl_delay > 0 else u[i]
-            up[i] = ua + du[k, i]
+            up[i] = ua + du[k, i] if SHAPE.offset != 0 else ua  # (a kernel without: no add)
             u_prev[i] = ua
         for i in range(m):
             U0[k, i] = u_prev[i]
@@ -281,7 +284,9 @@ def run_one(kind, inputs, rng, noisy, judged):
             for i in range(n):
                 XH0[k, i] = xh[i]
         # RK4 over one sample, input held, contact after each step
-        x, c = rk4_contact(kind, th, x, input_tuple(kind, up), iv, dv[0, k], h, substeps, ip,
+        # a kernel without force disturbances adds -0.0, which LLVM drops (x + -0.0 == x)
+        dvk = dv[0, k] if SHAPE.pushed != 0 else -0.0
+        x, c = rk4_contact(kind, th, x, input_tuple(kind, up), iv, dvk, h, substeps, ip,
                            lo, hi)
         slot = slot + 1 if slot < meas_delay else 0
         in_slot = out_slot

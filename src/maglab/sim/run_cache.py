@@ -34,7 +34,8 @@ def memo(table: dict, key, compute, *, same: tuple = ()):
     """
     if same:
         parts = key if isinstance(key, tuple) else (key,)
-        fast = (id(table), *(("id", id(o)) if any(o is s for s in same) else o for o in parts))
+        ids = {id(s) for s in same}  # live objects (the key holds them): an id is theirs
+        fast = (id(table), *[("id", id(o)) if id(o) in ids else o for o in parts])
         try:
             return _BY_IDENTITY[fast][1]
         except KeyError:
