@@ -69,8 +69,8 @@ def test_specialised_equals_the_general_kernel_with_delays_and_output_feedback()
     assert (shape.meas_delay, shape.ctrl_delay, shape.has_est, shape.meas_src,
             shape.has_bs) == (2, 1, 0, 2, 1)
     assert shape.rec_xh == 0 and shape.n == 3 and GENERAL.n == -1
-    outputs = tuple(int(i) for i in records.sensors.out_idx)
-    assert specialised_run_one(shape, outputs) is kernel  # one kernel per shape a process
+    constants = tuple(records.sensors.out_idx), tuple(records.controller.index)
+    assert specialised_run_one(shape, *constants) is kernel  # one kernel per shape a process
 
 
 def test_the_specialised_engine_refuses_what_the_compiled_loop_cannot_run():

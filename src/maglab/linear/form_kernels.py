@@ -44,7 +44,7 @@ def estimate(Ae, Be, Le, ce, xh, xhn, u_prev, Y, row, idx):
             acc += Ae[i, q] * xh[q]
         for q in range(u_prev.size):
             acc += Be[i, q] * u_prev[q]
-        for q in range(idx.size):
+        for q in range(len(idx)):
             acc += Le[i, q] * Y[row, idx[q]]
         xhn[i] = acc
     for i in range(n):
@@ -65,7 +65,7 @@ def first_sample(xc, Fc, w):
 def controller_output(xc, w, u0, Cc, Dc, u_min, u_max, v_raw, u_sat):
     """The controller form's output: ``v_raw = u0 + Cc xc + Dc w`` (m,) and ``u_sat`` its
     clip to ``[u_min, u_max]``."""
-    for i in range(u0.size):
+    for i in range(v_raw.size):  # (the caller's own vectors: sizes it may fix)
         acc = u0[i]
         for q in range(xc.size):
             acc += Cc[i, q] * xc[q]
@@ -83,7 +83,7 @@ def controller_update(xc, xcn, w, Ac, Bc, Cc, Bs, u0, windup, has_bs, v_raw, u_s
     ``Bc w`` of a ``windup`` state dropped when it would push an output that is clipped
     further out, ``+ Bs (u_sat - u0)`` when ``has_bs`` (``Bs`` has a nonzero entry)."""
     nc = xc.size
-    m = u0.size
+    m = u_sat.size
     for i in range(nc):
         acc = 0.0
         for q in range(nc):

@@ -682,7 +682,7 @@ def _kernel_records(setup: RunSetup, ready, *, specialised: bool) -> tuple:
     probe = inputs._replace(out=_run_outputs(1, facts, loop.estimator is not None))
     shape = loop_shape(probe, noisy)
     return kind, inputs, noisy, specialised_run_one(
-        shape, tuple(int(i) for i in inputs.sensors.out_idx))
+        shape, tuple(inputs.sensors.out_idx), tuple(inputs.controller.index))
 
 
 def _run_compiled(prep: PreparedRun, rng):

@@ -40,6 +40,7 @@ from maglab.sim.compiled_loop import (
 )
 from maglab.sim.integrate import rk4_contact
 from maglab.sim.run_numbers import lane_numbers
+from maglab.sim.scratch import scratch, scratch2
 
 __all__ = ["run_one", "LoopShape", "GENERAL", "loop_shape", "specialised_run_one"]
 
@@ -96,9 +97,11 @@ class LoopShape(NamedTuple):
 #: the shape of the general ``run_one``: everything read at run time
 GENERAL = LoopShape(*(-1,) * len(LoopShape._fields))
 #: ``run_one``'s compile-time constants (a specialised one has its loop's; module globals are
-#: constants to numba): its shape, and the state index each output reads (with a fixed ``p``)
+#: constants to numba): its shape; with a fixed ``p``, the state each output reads and the
+#: outputs' indices ``(0, .., p - 1)``; with a fixed ``nw``, the entry of its source each of
+#: the controller's measured signals reads
 SHAPE = GENERAL
-OUTPUTS = (0,)
+OUTPUTS = EVERY_OUTPUT = MEASURED = (0,)
 
 
 @njit(inline="always")
@@ -173,27 +176,33 @@ def run_one(kind, inputs, rng, noisy, judged):
     th = theta_tuple(kind, thetas[0])
     x = state_tuple(kind, x0s[0])
     U0, X0, Y0, XH0, a_min, a_max = U[0], X[0], Y[0], XH[0], a_min_a[0], a_max_a[0]
-    xh = np.empty(n)  # sized by n (a constant in a specialised kernel: loops unrolled)
+    # the sample's vectors: in a specialised kernel (its sizes constants) on the stack
+    # (sim.scratch), the loops unrolled and the entries in registers
+    fixed = SHAPE.n >= 0
+    xh = scratch(n, fixed)
     for i in range(n):
         xh[i] = xh0s[0, i]
-    xhn = np.empty(n)
-    xc = np.empty(nc)
+    xhn = scratch(n, fixed)
+    xc = scratch(nc, fixed)
     for i in range(nc):
         xc[i] = xc0[i]
-    xcn = np.empty(nc)
-    u_prev = np.empty(m)
+    xcn = scratch(nc, fixed)
+    u_prev = scratch(m, fixed)
     for i in range(m):
         u_prev[i] = u_inits[0, i]
-    ybuf = np.zeros((meas_delay + 1, p))
-    ubuf = np.empty((ctrl_delay + 1, m))
+    ybuf = scratch2(meas_delay + 1, p, fixed)
+    for q in range(meas_delay + 1):
+        for i in range(p):
+            ybuf[q, i] = 0.0
+    ubuf = scratch2(ctrl_delay + 1, m, fixed)
     for q in range(ctrl_delay + 1):
         for i in range(m):
             ubuf[q, i] = u_prev[i]
-    wv = np.empty(nw)
-    v_raw = np.empty(m)
-    u_sat = np.empty(m)
-    u = np.empty(m)
-    up = np.empty(m)
+    wv = scratch(nw, fixed)
+    v_raw = scratch(m, fixed)
+    u_sat = scratch(m, fixed)
+    u = scratch(m, fixed)
+    up = scratch(m, fixed)
     since = np.zeros(1, dtype=np.int64)
     quantized = np.flatnonzero(s_quant > 0)  # the outputs read in steps
     actuated = np.arange(m) if act_quant else np.arange(0)  # the inputs set in steps
@@ -243,11 +252,13 @@ def run_one(kind, inputs, rng, noisy, judged):
         ys = 0
         if k >= meas_delay:
             ys = slot + 1 if slot < meas_delay else 0
-        if has_est:
+        if has_est and SHAPE.p < 0:
             estimate(Ae, Be, Le, ce, xh, xhn, u_prev, ybuf, ys, outputs)
+        elif has_est:  # the outputs' indices as constants: every read at a fixed place
+            estimate(Ae, Be, Le, ce, xh, xhn, u_prev, ybuf, ys, EVERY_OUTPUT)
         # controller input: the true state (0), the estimate (1) or the measurements (2)
         for i in range(nw - 1):
-            r = meas_idx[i]
+            r = meas_idx[i] if SHAPE.nw < 0 else MEASURED[i]
             if meas_src == 0:
                 wv[i] = get_at(x, r) - w0[i]
             elif meas_src == 1:
@@ -260,8 +271,9 @@ def run_one(kind, inputs, rng, noisy, judged):
         controller_output(xc, wv, u0c, Cc, Dc, cu_min, cu_max, v_raw, u_sat)
         for i in range(m):
             u[i] = u_sat[i]
-        for i in actuated:  # the actuator's quantum, when it has one
-            u[i] = np.round(u[i] / a_quant) * a_quant
+        if SHAPE.act_quant != 0:  # (the general kernel loops over the inputs set in steps)
+            for i in actuated:  # the actuator's quantum, when it has one
+                u[i] = np.round(u[i] / a_quant) * a_quant
         for i in range(m):
             u[i] = min(max(u[i], a_min[i]), a_max[i])
         controller_update(xc, xcn, wv, Ac, Bc, Cc, Bs, u0c, windup, has_bs, v_raw, u_sat,
@@ -309,20 +321,24 @@ def run_one(kind, inputs, rng, noisy, judged):
 _SPECIALISED: dict = {}
 
 
-def specialised_run_one(shape: LoopShape, outputs: tuple[int, ...]):
-    """:func:`run_one` compiled with ``shape`` (a :func:`loop_shape`) and ``outputs`` (the
-    state index each output reads) as constants: the same source and operations (the same
-    run, to the last bit; ``tests/test_sim_specialised.py``), its matrix products unrolled
-    and the options its loop has not compiled out (the 10 s LQI + KF run's kernel took
-    2.00 ms against the general one's 2.44 ms, ``benchmarks/bench_sim.py``). One compile per
-    shape (about 10 s, as long as the general one's), kept in numba's disk cache under a
-    name of its own (``run_one_<hash of the shape>``) and in this process."""
-    key = (LoopShape(*(int(v) for v in shape)), tuple(int(i) for i in outputs))
+def specialised_run_one(shape: LoopShape, outputs: tuple[int, ...],
+                        measured: tuple[int, ...]):
+    """:func:`run_one` compiled with ``shape`` (a :func:`loop_shape`), ``outputs`` (the state
+    index each output reads) and ``measured`` (the entry each of the controller's measured
+    signals reads: ``ControllerInputs.index``) as constants: the same source and operations
+    (the same run, to the last bit; ``tests/test_sim_specialised.py``), its matrix products
+    unrolled, its vectors in registers, and the options its loop has not compiled out (the
+    10 s LQI + KF run's kernel: see ``benchmarks/bench_sim.py``). One compile per shape (5-10
+    s), kept in numba's disk cache under a name of its own (``run_one_<hash>``) and in this
+    process."""
+    key = (LoopShape(*(int(v) for v in shape)), tuple(int(i) for i in outputs),
+           tuple(int(i) for i in measured))
     found = _SPECIALISED.get(key)
     if found is not None:
         return found
     base = run_one.py_func
-    constants = dict(base.__globals__, SHAPE=key[0], OUTPUTS=key[1])
+    constants = dict(base.__globals__, SHAPE=key[0], OUTPUTS=key[1],
+                     EVERY_OUTPUT=tuple(range(len(key[1]))), MEASURED=key[2] or (0,))
     py = types.FunctionType(base.__code__, constants, base.__name__, base.__defaults__)
     py.__qualname__ = "run_one_" + hashlib.sha256(repr(key).encode()).hexdigest()[:16]
     py.__doc__ = base.__doc__

@@ -22,7 +22,7 @@ COLUMNS = ("length_s", "rms_error", "max_abs_error", "iae", "control_rms",
            "saturation_share", "bang_bang", "judged_samples")
 
 
-@njit(nogil=True, error_model="numpy", forceinline=True)
+@njit(nogil=True, error_model="numpy")
 def lane_numbers(P, U, ref, k, mask, starts, stops, held, u_min, u_max, lo_tol, hi_tol, Ts,
                  out):  # pragma: no cover (compiled)
     """:data:`COLUMNS` of one run into ``out (len(COLUMNS),)``: positions ``P (N,)`` [m],
