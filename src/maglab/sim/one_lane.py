@@ -319,6 +319,23 @@ def run_one(kind, inputs, rng, noisy, judged):
 
 
 _SPECIALISED: dict = {}
+_INLINED: dict = {}
+
+
+def _inlined_form_kernels() -> dict:
+    """The form kernels a specialised ``run_one`` calls: the same functions compiled inline
+    into its numba IR (``inline="always"``), so that LLVM meets their loops with the loop's
+    sizes already constants and unrolls them whole (inlined by LLVM, they come optimised
+    for unknown sizes: a remainder loop left, and the vectors in memory; 0.05 ms of the 10 s
+    run)."""
+    if not _INLINED:
+        import maglab.linear.form_kernels as kernels
+
+        _INLINED.update({name: njit(inline="always", **kernels.OPTIONS_INLINE)(
+            getattr(kernels, name).py_func) for name in ("estimate", "first_sample",
+                                                         "controller_output",
+                                                         "controller_update")})
+    return _INLINED
 
 
 def specialised_run_one(shape: LoopShape, outputs: tuple[int, ...],
@@ -338,7 +355,8 @@ def specialised_run_one(shape: LoopShape, outputs: tuple[int, ...],
         return found
     base = run_one.py_func
     constants = dict(base.__globals__, SHAPE=key[0], OUTPUTS=key[1],
-                     EVERY_OUTPUT=tuple(range(len(key[1]))), MEASURED=key[2] or (0,))
+                     EVERY_OUTPUT=tuple(range(len(key[1]))), MEASURED=key[2] or (0,),
+                     **_inlined_form_kernels())
     py = types.FunctionType(base.__code__, constants, base.__name__, base.__defaults__)
     py.__qualname__ = "run_one_" + hashlib.sha256(repr(key).encode()).hexdigest()[:16]
     py.__doc__ = base.__doc__
