@@ -82,7 +82,7 @@ def register(app: typer.Typer, console) -> None:
         engine: Annotated[str, typer.Option(
             help="Simulator engine: auto (compiled when the loop has linear forms), python, "
                  "compiled, or specialised (the compiled loop compiled for this loop's sizes "
-                 "and options: ~15% faster a run; a new loop's first run compiles it, ~10 s)."
+                 "and options: ~20% faster a run; a new loop's first run compiles it, ~10 s)."
         )] = "auto",
         limits: Annotated[str | None, typer.Option(
             help="Verdict limits, e.g. final_error=1%,tracking_error=3%,oscillation=5%,"

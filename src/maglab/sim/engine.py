@@ -122,7 +122,7 @@ def simulate(plant, loop: ClosedLoop, reference, *, duration: float | None = Non
         PolynomialPositionSensor or a HallPositionSensor);
         ``"auto"`` uses it when possible. ``"specialised"`` runs the same compiled loop
         compiled for this loop's sizes and options (:func:`maglab.sim.one_lane.
-        specialised_run_one`): ~15% faster a run, for many runs of one loop; a new loop's
+        specialised_run_one`): ~20% faster a run, for many runs of one loop; a new loop's
         first run compiles it (~10 s, then kept in numba's disk cache). All give the same
         run.
     limits : VerdictLimits
