@@ -62,7 +62,7 @@ def test_specialised_equals_the_general_kernel_with_delays_and_output_feedback()
                                    substeps=None, stop_on_loss=True, loss_time=0.25,
                                    estimator_x0=None, engine="specialised", platform=None,
                                    limits=sim_engine.DEFAULT_LIMITS)
-    kind, records, noisy, kernel = prep.kernel
+    kind, records, noisy, kernel, packed = prep.kernel
     probe = records._replace(out=sim_engine._run_outputs(1, prep.facts, False))
     shape = loop_shape(probe, noisy)
     # the options this test is for are the kernel's constants
@@ -70,7 +70,8 @@ def test_specialised_equals_the_general_kernel_with_delays_and_output_feedback()
             shape.has_bs) == (2, 1, 0, 2, 1)
     assert shape.rec_xh == 0 and shape.n == 3 and GENERAL.n == -1
     constants = tuple(records.sensors.out_idx), tuple(records.controller.index)
-    assert specialised_run_one(shape, *constants) is kernel  # one kernel per shape a process
+    # one kernel per shape a process
+    assert specialised_run_one(shape, *constants, packed.layout) is kernel
 
 
 def test_the_specialised_engine_refuses_what_the_compiled_loop_cannot_run():

@@ -16,7 +16,8 @@ __all__ = ["configure"]
 
 _MODULES = ("vecmath.py", "smallmat.py", "sim/integrate.py", "sim/compiled_loop.py",
             "sim/one_lane.py", "sim/kernel_inputs.py", "sim/batch.py", "sim/run_numbers.py",
-            "sim/scratch.py", "estimation/_compiled.py", "linear/form_kernels.py")
+            "sim/scratch.py", "sim/packed_records.py", "estimation/_compiled.py",
+            "linear/form_kernels.py")
 #: plus every module of the plants layer itself (the family kernels, their parameter vectors
 #: and the registry that names them), not its sub-packages
 _GLOBS = ("plants/*.py",)

@@ -186,13 +186,15 @@ class PreparedRun:
     [m] (the scale of the verdict's limits), the set-point warnings, whether the plant's
     compiled kernel integrates it, the verdict's window over the whole run (or None: a
     user's reference, sampled afresh), and for the compiled loop ``kernel``: ``(kind,
-    inputs, noisy)``, the plant's kernel kind, the loop's input records
+    inputs, noisy, run, packed)``, the plant's kernel kind, the loop's input records
     (:class:`maglab.sim.kernel_inputs.KernelInputs` with no output lanes: each run gives its
-    own; the kernel only reads the rest) and whether the sensors draw noise; ``judged``: the
-    window's arrays and the input bounds and their tolerances, as the kernel computes the
-    verdict's numbers with them (:func:`maglab.sim.run_numbers.lane_numbers`; empty without
-    a window); ``time``, ``reference`` ``(steps,)``: the sample times [s] and the reference
-    [m] of the whole run, read-only (every run of these arguments returns them)."""
+    own; the kernel only reads the rest), whether the sensors draw noise, the kernel and
+    (the specialised one's) the records and ``judged`` packed (:func:`_kernel_records`);
+    ``judged``: the window's arrays and the input bounds and their tolerances, as the
+    kernel computes the verdict's numbers with them
+    (:func:`maglab.sim.run_numbers.lane_numbers`; empty without a window); ``time``,
+    ``reference`` ``(steps,)``: the sample times [s] and the reference [m] of the whole run,
+    read-only (every run of these arguments returns them)."""
 
     setup: RunSetup
     facts: object
@@ -294,14 +296,15 @@ def _prepare(plant, loop, reference, *, duration, x0, method, substeps, stop_on_
                    same=(reference,))
               if is_pure_reference(reference) else None)
     reference_copy = refs.copy()
+    judged = _judged_records(window, steps, actuator)
     for a in (time, reference_copy):
         a.setflags(write=False)
     return PreparedRun(setup=setup, facts=facts, actuator=actuator, travel=travel,
                        warnings=tuple(warnings),
                        compiled_plant=method == "rk4" and has_kernel(plant), window=window,
                        kernel=None if ready is None else _kernel_records(
-                           setup, ready, specialised=engine == "specialised"),
-                       judged=_judged_records(window, steps, actuator), time=time,
+                           setup, ready, judged, specialised=engine == "specialised"),
+                       judged=judged, time=time,
                        reference=reference_copy)
 
 
@@ -656,12 +659,15 @@ def _compiled_ready(plant, loop):
     return compiled_plan(plant, loop)[0]
 
 
-def _kernel_records(setup: RunSetup, ready, *, specialised: bool) -> tuple:
+def _kernel_records(setup: RunSetup, ready, judged: tuple, *, specialised: bool) -> tuple:
     """``PreparedRun.kernel`` of a run the compiled loop can run: ``(kind, inputs, noisy,
-    run)``, ``run`` the loop's kernel (:func:`maglab.sim.one_lane.run_one`, or with
-    ``specialised`` the one compiled for its :func:`~maglab.sim.one_lane.loop_shape`)."""
+    run, packed)``, ``run`` the loop's kernel: :func:`maglab.sim.one_lane.run_one`
+    (``packed`` None), or with ``specialised`` the one compiled for its
+    :func:`~maglab.sim.one_lane.loop_shape`, which takes the records and ``judged`` packed
+    (:func:`maglab.sim.packed_records.pack`, ``packed``)."""
     from maglab.sim.kernel_inputs import kernel_inputs
     from maglab.sim.one_lane import loop_shape, run_one, specialised_run_one
+    from maglab.sim.packed_records import pack
 
     plant, loop = setup.plant, setup.loop
     kind, theta = kernel_spec(plant)
@@ -675,14 +681,15 @@ def _kernel_records(setup: RunSetup, ready, *, specialised: bool) -> tuple:
         events=0, output_runs=0)  # each run allocates its own outputs
     noisy = bool(np.any(inputs.sensors.noise_std > 0))
     if not specialised:
-        return kind, inputs, noisy, run_one
+        return kind, inputs, noisy, run_one, None
     # the shape of the records a run gives the kernel (its own outputs: states, readings and
     # the estimates when there is an estimator)
     facts = plant_facts(plant)
     probe = inputs._replace(out=_run_outputs(1, facts, loop.estimator is not None))
-    shape = loop_shape(probe, noisy)
-    return kind, inputs, noisy, specialised_run_one(
-        shape, tuple(inputs.sensors.out_idx), tuple(inputs.controller.index))
+    packed = pack((tuple(inputs[:6]), judged))
+    run = specialised_run_one(loop_shape(probe, noisy), tuple(inputs.sensors.out_idx),
+                              tuple(inputs.controller.index), packed.layout)
+    return kind, inputs, noisy, run, packed
 
 
 def _run_compiled(prep: PreparedRun, rng):
@@ -695,16 +702,20 @@ def _run_compiled(prep: PreparedRun, rng):
     forms, from the forms' initial states."""
     from maglab.sim.compiled_loop import EVENT_CODES
 
-    setup, (kind, records, noisy, run) = prep.setup, prep.kernel
+    setup, (kind, records, noisy, run, packed) = prep.setup, prep.kernel
     est = setup.loop.estimator
     if noisy and rng is None:
         raise ParameterError("sensor noise needs an rng (numpy.random.default_rng(seed))")
     out = _run_outputs(setup.refs.size, prep.facts, est is not None)
-    inputs = records._replace(out=out)
     judged = prep.judged
     numbers = np.empty(len(COLUMNS) if judged[0].size else 0)
+    draws = rng if noisy else _NO_DRAWS
     t0 = _time.perf_counter()
-    run(kind, inputs, rng if noisy else _NO_DRAWS, noisy, (*judged, numbers))
+    if packed is None:
+        run(kind, records._replace(out=out), draws, noisy, (*judged, numbers))
+    else:
+        run(kind, packed.floats, packed.ints, packed.flags, packed.meta, out, draws, noisy,
+            numbers)
     kernel_time = _time.perf_counter() - t0
     k = int(out.k_end[0])
     events = [Event(float(out.ev_t[0, i]), EVENT_CODES[int(out.ev_code[0, i])],

@@ -39,10 +39,12 @@ from maglab.sim.compiled_loop import (
     lane_events,
 )
 from maglab.sim.integrate import rk4_contact
+from maglab.sim.kernel_inputs import KernelInputs
+from maglab.sim.packed_records import unpacker
 from maglab.sim.run_numbers import lane_numbers
 from maglab.sim.scratch import scratch, scratch2
 
-__all__ = ["run_one", "LoopShape", "GENERAL", "loop_shape", "specialised_run_one"]
+__all__ = ["run_one", "LoopShape", "GENERAL", "loop_shape", "run_packed", "specialised_run_one"]
 
 
 @njit(error_model="numpy")
@@ -338,27 +340,48 @@ def _inlined_form_kernels() -> dict:
     return _INLINED
 
 
+def run_packed(kind, floats, ints, flags, meta, out, rng, noisy, numbers):  # pragma: no cover
+    """The specialised kernel's entry (compiled per shape by :func:`specialised_run_one`,
+    with its ``UNPACK`` and ``RUN``): :func:`run_one` on ``((plant, sensors, estimator,
+    controller, actuator, run), judged)`` packed by :func:`maglab.sim.packed_records.pack`
+    (``floats, ints, flags, meta``), the run's outputs ``out`` (a ``LoopOutputs``) and
+    ``numbers`` (the verdict's, as ``judged``'s last entry). The call unboxes 17 arrays, not
+    62: after a collection it cost 80-100 us more with them all."""
+    records, judged = UNPACK(floats, ints, flags, meta)  # noqa: F821 (the compiled copy's)
+    pl, se, es, co, ac, ru = records
+    RUN(kind, KernelInputs(pl, se, es, co, ac, ru, out), rng, noisy,  # noqa: F821
+        judged + (numbers,))
+
+
 def specialised_run_one(shape: LoopShape, outputs: tuple[int, ...],
-                        measured: tuple[int, ...]):
+                        measured: tuple[int, ...], records: tuple):
     """:func:`run_one` compiled with ``shape`` (a :func:`loop_shape`), ``outputs`` (the state
     index each output reads) and ``measured`` (the entry each of the controller's measured
-    signals reads: ``ControllerInputs.index``) as constants: the same source and operations
-    (the same run, to the last bit; ``tests/test_sim_specialised.py``), its matrix products
-    unrolled, its vectors in registers, and the options its loop has not compiled out (the
-    10 s LQI + KF run's kernel: see ``benchmarks/bench_sim.py``). One compile per shape (5-10
-    s), kept in numba's disk cache under a name of its own (``run_one_<hash>``) and in this
-    process."""
+    signals reads: ``ControllerInputs.index``) as constants, behind :func:`run_packed` for
+    records of the :func:`maglab.sim.packed_records.layout` ``records``: the same source and
+    operations (the same run, to the last bit; ``tests/test_sim_specialised.py``), its matrix
+    products unrolled, its vectors in registers, and the options its loop has not compiled
+    out (the 10 s LQI + KF run: see ``benchmarks/bench_sim.py``). One compile per shape (5-10
+    s), kept in numba's disk cache under a name of its own (``run_packed_<hash>``) and in
+    this process."""
     key = (LoopShape(*(int(v) for v in shape)), tuple(int(i) for i in outputs),
-           tuple(int(i) for i in measured))
+           tuple(int(i) for i in measured), records)
     found = _SPECIALISED.get(key)
     if found is not None:
         return found
+    tag = hashlib.sha256(repr(key).encode()).hexdigest()[:16]
     base = run_one.py_func
     constants = dict(base.__globals__, SHAPE=key[0], OUTPUTS=key[1],
                      EVERY_OUTPUT=tuple(range(len(key[1]))), MEASURED=key[2] or (0,),
                      **_inlined_form_kernels())
     py = types.FunctionType(base.__code__, constants, base.__name__, base.__defaults__)
-    py.__qualname__ = "run_one_" + hashlib.sha256(repr(key).encode()).hexdigest()[:16]
+    py.__qualname__ = f"run_one_{tag}"
     py.__doc__ = base.__doc__
-    _SPECIALISED[key] = compiled = njit(cache=True, nogil=True, error_model="numpy")(py)
+    entry = types.FunctionType(run_packed.__code__,
+                               dict(run_packed.__globals__, UNPACK=unpacker(records),
+                                    RUN=njit(nogil=True, error_model="numpy")(py)),
+                               run_packed.__name__)
+    entry.__qualname__ = f"run_packed_{tag}"
+    entry.__doc__ = run_packed.__doc__
+    _SPECIALISED[key] = compiled = njit(cache=True, nogil=True, error_model="numpy")(entry)
     return compiled
