@@ -17,6 +17,7 @@ from maglab.sim import (
     default_sensors,
     reference_by_name,
     simulate,
+    simulate_batch,
 )
 from maglab.sim.integrate import RK4_STEP_BOUND, auto_substeps, rk4_inplace, rk4_sample
 from maglab.sim.kernels import plant_kind, plant_theta, python_rhs
@@ -303,3 +304,18 @@ def test_auto_substeps_from_the_eigenvalues():
     assert simulate(inteco, ClosedLoop(controller=StateFeedback(inteco, 0.010)),
                     Step(initial=0.010, final=0.011, t_step=0.1, duration=0.2),
                     substeps=np.int64(3)).info["substeps"] == 3
+
+
+def test_a_run_shorter_than_one_sample_is_refused_by_name():
+    """0.4 ms at Ts = 1 ms is no sample: both simulators say so (it was a NumPy reshape
+    error from the compiled engine's records)."""
+    from maglab.experiments.designs import design_controller
+
+    inteco = get_plant("inteco-rig")
+    loop = ClosedLoop(controller=design_controller("lqr", inteco))
+    ref = Step(initial=0.010, final=0.011, t_step=0.1, duration=0.2)
+    for run in (lambda: simulate(inteco, loop, ref, duration=0.0004),
+                lambda: simulate_batch(inteco, loop, ref, duration=0.0004,
+                                       x0=equilibrium(inteco, position=0.010).x[None, :])):
+        with pytest.raises(ParameterError, match="shorter than one sample .Ts = 0.001 s."):
+            run()

@@ -224,8 +224,6 @@ class RunResult:
                 "events": [e.as_dict() for e in self.trajectory.events]}
 
 
-
-
 def engine_option(engine: str) -> dict:
     """The ``engine=`` keyword of :func:`maglab.sim.simulate` (checked here, before any
     design work, so that a typo costs nothing)."""

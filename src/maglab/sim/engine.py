@@ -402,6 +402,9 @@ def check_loop(plant, loop: ClosedLoop, reference, duration, *, who: str):
     if duration is None:
         duration = float(getattr(reference, "duration", 5.0))
     duration = real(duration, who=f"{who}:", name="duration (seconds)", positive=True)
+    if int(round(duration / Ts)) < 1:
+        raise ParameterError(f"{who}: duration = {duration:g} s is shorter than one sample "
+                             f"(Ts = {Ts:g} s); give at least {Ts:g} s")
     p = plant_facts(plant).p
     if loop.sensors is not None and len(loop.sensors.outputs) != p:
         raise ParameterError(

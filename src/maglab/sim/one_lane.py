@@ -92,8 +92,8 @@ class LoopShape(NamedTuple):
     char: int  #: the characteristic code of every output, -1 when they differ
     quantized: int  #: some output is read in steps
     act_quant: int  #: the actuator sets its inputs in steps
-    pushed: int  #: a force disturbance acts (``dv`` nonzero)
-    offset: int  #: an input disturbance acts (``du`` nonzero)
+    pushed: int  #: a force disturbance acts (``dv`` has an entry other than +0.0)
+    offset: int  #: an input disturbance acts (``du`` has an entry other than +0.0)
 
 
 #: the shape of the general ``run_one``: everything read at run time
@@ -112,6 +112,16 @@ def _fixed(constant, value):
     return value if constant < 0 else constant
 
 
+@njit(inline="always")
+def _not_plus_zero(a):
+    """Whether ``a`` has an entry other than +0.0 (a -0.0 counts: adding it is not adding
+    +0.0)."""
+    for v in a.flat:
+        if v != 0.0 or np.signbit(v):
+            return True
+    return False
+
+
 @njit(cache=True, nogil=True, error_model="numpy")
 def loop_shape(inputs, noisy):
     """The :class:`LoopShape` of the kernel records ``inputs`` (one run) and ``noisy``."""
@@ -126,8 +136,8 @@ def loop_shape(inputs, noisy):
                      int(inputs.estimator.on), co.source, int(noisy), int(any_nonzero(co.Fc)),
                      int(any_nonzero(co.Bs)), int(out.X.shape[1] > 0), int(out.Y.shape[1] > 0),
                      int(out.XH.shape[1] > 0), char, int(np.any(se.quantum > 0)),
-                     int(ac.quantum > 0), int(any_nonzero(inputs.run.dv)),
-                     int(any_nonzero(inputs.run.du)))
+                     int(ac.quantum > 0), int(_not_plus_zero(inputs.run.dv)),
+                     int(_not_plus_zero(inputs.run.du)))
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -284,7 +294,9 @@ def run_one(kind, inputs, rng, noisy, judged):
         for i in range(m):
             ubuf[in_slot, i] = u[i]
             ua = ubuf[out_slot, i] if ctrl_delay > 0 else u[i]
-            up[i] = ua + du[k, i] if SHAPE.offset != 0 else ua  # (a kernel without: no add)
+            # a kernel without input disturbances adds the +0.0 their records hold (the
+            # same operation: -0.0 + 0.0 is +0.0), not a load
+            up[i] = ua + du[k, i] if SHAPE.offset != 0 else ua + 0.0
             u_prev[i] = ua
         for i in range(m):
             U0[k, i] = u_prev[i]
@@ -298,8 +310,7 @@ def run_one(kind, inputs, rng, noisy, judged):
             for i in range(n):
                 XH0[k, i] = xh[i]
         # RK4 over one sample, input held, contact after each step
-        # a kernel without force disturbances adds -0.0, which LLVM drops (x + -0.0 == x)
-        dvk = dv[0, k] if SHAPE.pushed != 0 else -0.0
+        dvk = dv[0, k] if SHAPE.pushed != 0 else 0.0  # (as for du: the records' +0.0)
         x, c = rk4_contact(kind, th, x, input_tuple(kind, up), iv, dvk, h, substeps, ip,
                            lo, hi)
         slot = slot + 1 if slot < meas_delay else 0
@@ -371,8 +382,10 @@ def specialised_run_one(shape: LoopShape, outputs: tuple[int, ...],
         return found
     tag = hashlib.sha256(repr(key).encode()).hexdigest()[:16]
     base = run_one.py_func
-    constants = dict(base.__globals__, SHAPE=key[0], OUTPUTS=key[1],
-                     EVERY_OUTPUT=tuple(range(len(key[1]))), MEASURED=key[2] or (0,),
+    # (an empty tuple cannot be indexed in compiled code: a loop without outputs or measured
+    # signals never reads them)
+    constants = dict(base.__globals__, SHAPE=key[0], OUTPUTS=key[1] or (0,),
+                     EVERY_OUTPUT=tuple(range(len(key[1]))) or (0,), MEASURED=key[2] or (0,),
                      **_inlined_form_kernels())
     py = types.FunctionType(base.__code__, constants, base.__name__, base.__defaults__)
     py.__qualname__ = f"run_one_{tag}"
@@ -383,5 +396,7 @@ def specialised_run_one(shape: LoopShape, outputs: tuple[int, ...],
                                run_packed.__name__)
     entry.__qualname__ = f"run_packed_{tag}"
     entry.__doc__ = run_packed.__doc__
+    if len(_SPECIALISED) >= 64:  # a sweep over many shapes: the disk cache keeps them
+        _SPECIALISED.clear()
     _SPECIALISED[key] = compiled = njit(cache=True, nogil=True, error_model="numpy")(entry)
     return compiled

@@ -134,5 +134,7 @@ def unpacker(tree_layout: tuple):
     source = f"def unpack(floats, ints, flags, meta):\n    return {body}\n"
     exec(compile(source, "<maglab.sim.packed_records>", "exec"), namespace)  # noqa: S102
     compiled = njit(inline="always", error_model="numpy")(namespace["unpack"])
+    if len(_UNPACKERS) >= 64:
+        _UNPACKERS.clear()
     _UNPACKERS[tree_layout] = compiled
     return compiled
