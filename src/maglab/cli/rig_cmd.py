@@ -285,19 +285,11 @@ def register(app: typer.Typer, console) -> None:
         if reference is not None:
             msg = {"op": "set_reference", "value": length(reference, name="--reference")}
         elif set_:
-            gains = {}
-            for item in set_:
-                name, sep, value = item.partition("=")
-                try:
-                    gains[name.strip()] = float(value)
-                except ValueError:
-                    raise ParameterError(f"--set {item!r}: expected NAME=NUMBER, e.g. kp=-160")\
-                        from None
-                if not sep:
-                    raise ParameterError(f"--set {item!r}: expected NAME=NUMBER")
-            msg = {"op": "set_gains", "gains": gains}
+            msg = {"op": "set_gains",
+                   "gains": _name_values(set_, "--set", float, "NAME=NUMBER, e.g. kp=-160")}
         elif redesign:
-            msg = {"op": "redesign", "overrides": _design_options(redesign)}
+            msg = {"op": "redesign", "overrides": _name_values(
+                redesign, "--redesign", _json_or_text, "NAME=VALUE, e.g. R=0.5")}
         elif controller is not None:
             key = "path" if controller.endswith(".toml") else "name"
             target = str(Path(controller).resolve()) if key == "path" else controller
@@ -451,16 +443,25 @@ def _start_page(control: str, folder, host: str, port: int, label: str):
     return proc, url
 
 
-def _design_options(items: list[str]) -> dict:
-    """``--redesign NAME=VALUE`` items as the ``redesign`` request's options: each value as
-    JSON when it is (``0.5``, ``[25000, 0, 0.16]``, ``30``), else the string (``osqp``)."""
-    options = {}
+def _name_values(items: list[str], option: str, parse, form: str) -> dict:
+    """``NAME=VALUE`` items of ``option`` as a dict, each value through ``parse`` (a
+    ``ValueError`` from it, like a missing name or value, refused naming ``form``)."""
+    values = {}
     for item in items:
         name, sep, value = item.partition("=")
-        if not sep or not name.strip() or not value.strip():
-            raise ParameterError(f"--redesign {item!r}: expected NAME=VALUE, e.g. R=0.5")
         try:
-            options[name.strip()] = json.loads(value)
+            if not sep or not name.strip() or not value.strip():
+                raise ValueError(item)
+            values[name.strip()] = parse(value)
         except ValueError:
-            options[name.strip()] = value.strip()
-    return options
+            raise ParameterError(f"{option} {item!r}: expected {form}") from None
+    return values
+
+
+def _json_or_text(value: str):
+    """A ``--redesign`` value as JSON when it is (``0.5``, ``[25000, 0, 0.16]``, ``30``),
+    else the string (``osqp``)."""
+    try:
+        return json.loads(value)
+    except ValueError:
+        return value.strip()

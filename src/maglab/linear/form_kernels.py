@@ -11,9 +11,8 @@ that would push a clipped output further out is dropped) and back-calculation
 The functions are inlined by LLVM where they are called (:data:`OPTIONS`: ``forceinline``; no
 call per sample, and LLVM's pass removes the arrays' reference counting; numba's own inlining,
 ``inline="always"``, left the single run's 10 s loop 0.2 ms slower; the specialised single-run
-kernel, whose sizes are constants, calls copies compiled that way, with
-:data:`OPTIONS_INLINE`). Their callers: the single run's loop
-(:func:`maglab.sim.one_lane.run_one`, which applies the actuator between
+kernel, whose sizes are constants, calls copies compiled that way). Their callers: the
+single run's loop (:func:`maglab.sim.one_lane.run_one`, which applies the actuator between
 :func:`controller_output` and :func:`controller_update`) and the rig's runtime step
 (:mod:`maglab.rig.stepper`). The batch's loop (:func:`maglab.sim.compiled_loop.run_lanes`)
 runs the same operations in the same order on its structure of arrays, one loop over the
@@ -28,13 +27,10 @@ from __future__ import annotations
 from numba import njit
 
 __all__ = ["estimate", "first_sample", "controller_output", "controller_update",
-           "any_nonzero", "OPTIONS", "OPTIONS_INLINE"]
+           "any_nonzero", "OPTIONS"]
 
 #: numba options of every kernel here
 OPTIONS = {"error_model": "numpy", "nogil": True, "forceinline": True}
-#: the same but LLVM's inlining, for a copy of a kernel compiled ``inline="always"`` (numba
-#: inlines it into its caller's IR: the specialised single-run kernel's)
-OPTIONS_INLINE = {"error_model": "numpy", "nogil": True}
 
 
 @njit(**OPTIONS)

@@ -31,7 +31,6 @@ from numba import njit
 from maglab.errors import ParameterError
 from maglab.linear import equilibrium
 from maglab.linear.form_kernels import (
-    any_nonzero,
     controller_output,
     controller_update,
     estimate,
@@ -52,10 +51,10 @@ def _estimate(Ae, Be, Le, ce, xh, xh_tmp, u_prev, y, est_idx):
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def _form_step(first, y, r, has_est, Ae, Be, Le, ce, xh, xh_tmp, u_prev, est_idx, src,
-               meas_idx, w0, Fc, Cc, Dc, u0, u_min, u_max, Ac, Bc, Bs, windup, xc, xc_tmp, w,
-               v, u):
+               meas_idx, w0, Fc, Cc, Dc, u0, u_min, u_max, Ac, Bc, Bs, has_bs, windup, xc,
+               xc_tmp, w, v, u):
     """One sample of estimator + controller forms (:mod:`maglab.linear.form_kernels`);
-    writes ``u`` (and ``u_prev``)."""
+    writes ``u`` (and ``u_prev``); ``has_bs``: ``Bs`` has a nonzero entry."""
     if has_est:
         estimate(Ae, Be, Le, ce, xh, xh_tmp, u_prev, y[None, :], 0, est_idx)
     nw = w.size
@@ -66,23 +65,26 @@ def _form_step(first, y, r, has_est, Ae, Be, Le, ce, xh, xh_tmp, u_prev, est_idx
     if first:
         first_sample(xc, Fc, w)
     controller_output(xc, w, u0, Cc, Dc, u_min, u_max, v, u)
-    controller_update(xc, xc_tmp, w, Ac, Bc, Cc, Bs, u0, windup, any_nonzero(Bs), v, u, u_min,
-                      u_max)
+    controller_update(xc, xc_tmp, w, Ac, Bc, Cc, Bs, u0, windup, has_bs, v, u, u_min, u_max)
     for i in range(u.size):
         u_prev[i] = u[i]
+
+
+#: entries of :func:`_packed_step`'s int header before the arrays' offsets
+_HEAD = 8
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def _packed_step(first, y, r, ws, iw):
     """:func:`_form_step` on the arrays packed by :meth:`Stepper._bind`: every float array
-    a view of ``ws``, every index array a view of ``iw`` (``iw[:7]``: ``n, m, p, nw, nc,
-    has_est, src``; ``iw[7:57]``: each array's start and end, in the order of
+    a view of ``ws``, every index array a view of ``iw`` (``iw[:8]``: ``n, m, p, nw, nc,
+    has_est, src, has_bs``; ``iw[8:58]``: each array's start and end, in the order of
     :data:`_PACKED`). Five arguments instead of thirty: the call touches five
     Python objects, not thirty arrays' headers, which is what the sample pays for when it
     starts with cold caches (the virtual rig, the kernel's network path and the sleep run
     between two samples on the loop's core)."""
     n, m, p, nw, nc = iw[0], iw[1], iw[2], iw[3], iw[4]
-    o = iw[7:7 + 2 * 25]
+    o = iw[_HEAD:_HEAD + 2 * 25]
     Ae = ws[o[0]:o[1]].reshape((n, n))
     Be = ws[o[2]:o[3]].reshape((n, m))
     Le = ws[o[4]:o[5]].reshape((n, p))
@@ -95,8 +97,8 @@ def _packed_step(first, y, r, ws, iw):
     _form_step(first, y, r, iw[5] != 0, Ae, Be, Le, ws[o[6]:o[7]], ws[o[8]:o[9]],
                ws[o[10]:o[11]], ws[o[12]:o[13]], iw[o[14]:o[15]], iw[6], iw[o[16]:o[17]],
                ws[o[18]:o[19]], Fc, Cc, Dc, ws[o[26]:o[27]], ws[o[28]:o[29]], ws[o[30]:o[31]],
-               Ac, Bc, Bs, ws[o[38]:o[39]], ws[o[40]:o[41]], ws[o[42]:o[43]], ws[o[44]:o[45]],
-               ws[o[46]:o[47]], ws[o[48]:o[49]])
+               Ac, Bc, Bs, iw[7] != 0, ws[o[38]:o[39]], ws[o[40]:o[41]], ws[o[42]:o[43]],
+               ws[o[44]:o[45]], ws[o[46]:o[47]], ws[o[48]:o[49]])
 
 
 #: The arrays of :func:`_packed_step`, in the order of ``_form_step``'s arguments, with the
@@ -228,7 +230,7 @@ class Stepper:
             a = getattr(f, name) if name in _FORM else getattr(self, name)
             arrays.append((name, buf, np.ravel(np.asarray(a, dtype=np.int64 if buf == "iw"
                                                           else np.float64))))
-        head = 7 + 2 * len(_PACKED)
+        head = _HEAD + 2 * len(_PACKED)
         sizes = {"ws": 0, "iw": head}
         offsets = []
         for _, buf, a in arrays:
@@ -236,9 +238,10 @@ class Stepper:
             sizes[buf] += a.size
         ws = np.empty(sizes["ws"])
         iw = np.empty(sizes["iw"], dtype=np.int64)
-        iw[:7] = (self.n, self.m, self.est_idx.size, self.nw, self.xc.size, int(self.has_est),
-                  self.src)
-        iw[7:head] = offsets
+        # the header, with whether Bs has a nonzero entry (once per design, not per sample)
+        iw[:_HEAD] = (self.n, self.m, self.est_idx.size, self.nw, self.xc.size,
+                      int(self.has_est), self.src, int(np.any(np.asarray(f.Bs) != 0.0)))
+        iw[_HEAD:head] = offsets
         for (name, buf, a), lo in zip(arrays, offsets[::2], strict=True):
             (ws if buf == "ws" else iw)[lo:lo + a.size] = a
             if name in _OWN:

@@ -344,10 +344,10 @@ def _inlined_form_kernels() -> dict:
     if not _INLINED:
         import maglab.linear.form_kernels as kernels
 
-        _INLINED.update({name: njit(inline="always", **kernels.OPTIONS_INLINE)(
-            getattr(kernels, name).py_func) for name in ("estimate", "first_sample",
-                                                         "controller_output",
-                                                         "controller_update")})
+        options = {k: v for k, v in kernels.OPTIONS.items() if k != "forceinline"}
+        _INLINED.update({name: njit(inline="always", **options)(getattr(kernels, name).py_func)
+                         for name in ("estimate", "first_sample", "controller_output",
+                                      "controller_update")})
     return _INLINED
 
 
